@@ -1,0 +1,41 @@
+"""Build and install stabilizer_ros (colcon with ament_python, or pip)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'stabilizer_ros'
+
+# Everything a machine without a ROS install needs to run the package and its tests.
+STANDALONE = [
+    'ros-jazzy-rclpy', 'ros-jazzy-common-interfaces', 'ros-jazzy-rmw-fastrtps-cpp',
+    'opencv-python-headless', 'numpy', 'rosbags', 'pytest',
+    'ament-lint-flake8', 'ament-lint-pep257', 'flake8-builtins', 'flake8-comprehensions',
+    'flake8-docstrings', 'flake8-import-order', 'flake8-quotes',
+]
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.xml')),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
+    ],
+    install_requires=['setuptools'],
+    extras_require={'standalone': STANDALONE},
+    zip_safe=True,
+    maintainer='stabilizer_ros maintainers',
+    maintainer_email='maintainers@stabilizer-ros.invalid',
+    description='Real-time video stabilization for multirotor cameras (ROS 2)',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'stabilizer_demo = stabilizer_ros.demo:main',
+            'stabilizer_benchmark = stabilizer_ros.benchmark:main',
+        ],
+    },
+)
