@@ -1,0 +1,133 @@
+"""
+Similarity motions about the image centre and their pixel matrices.
+
+See :mod:`stabilizer_ros.core` for the convention every module follows.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Tuple
+
+import numpy as np
+
+Center = Tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Motion:
+    """
+    A 4-parameter similarity taken about the image centre ``c``.
+
+    It maps ``x_from`` to ``x_to`` as ``x_to - c = scale * R(theta) @ (x_from - c) + (tx, ty)``.
+    ``theta`` is not wrapped, so a cumulative path may turn past pi and still average correctly.
+    """
+
+    scale: float = 1.0
+    theta: float = 0.0
+    tx: float = 0.0
+    ty: float = 0.0
+
+    @classmethod
+    def from_vector(cls, vector: np.ndarray) -> 'Motion':
+        """
+        Build a motion from ``(log_scale, theta, tx, ty)``, the space the filter works in.
+
+        :param vector: four numbers ``(log_scale, theta, tx, ty)``
+        :return: the motion
+        """
+        log_scale, theta, tx, ty = (float(v) for v in vector)
+        return cls(math.exp(log_scale), theta, tx, ty)
+
+    def vector(self) -> np.ndarray:
+        """
+        Return ``(log_scale, theta, tx, ty)`` as float64.
+
+        :return: the motion in the filter's parameter space
+        """
+        return np.array([math.log(self.scale), self.theta, self.tx, self.ty])
+
+    def linear(self) -> np.ndarray:
+        """
+        Return the 2x2 linear part ``scale * R(theta)``.
+
+        :return: 2x2 float64 matrix
+        """
+        cos, sin = math.cos(self.theta), math.sin(self.theta)
+        return self.scale * np.array([[cos, -sin], [sin, cos]])
+
+    def then(self, later: 'Motion') -> 'Motion':
+        """
+        Compose: apply ``self`` first, then ``later`` (``later ∘ self``).
+
+        :param later: the motion applied second
+        :return: the composed motion
+        """
+        tx, ty = later.linear() @ np.array([self.tx, self.ty]) + (later.tx, later.ty)
+        return Motion(self.scale * later.scale, self.theta + later.theta, float(tx), float(ty))
+
+    def inverse(self) -> 'Motion':
+        """
+        Return the motion that undoes this one.
+
+        :return: the inverse motion
+        """
+        inverse_linear = Motion(1.0 / self.scale, -self.theta).linear()
+        tx, ty = -inverse_linear @ np.array([self.tx, self.ty])
+        return Motion(1.0 / self.scale, -self.theta, float(tx), float(ty))
+
+    def scaled(self, fraction: float) -> 'Motion':
+        """
+        Move ``fraction`` of the way from the identity towards this motion in parameter space.
+
+        :param fraction: 0 gives the identity, 1 gives this motion
+        :return: the interpolated motion
+        """
+        return Motion.from_vector(fraction * self.vector())
+
+    def matrix(self, center: Center) -> np.ndarray:
+        """
+        Return the 3x3 float64 pixel matrix of this motion for an image with centre ``center``.
+
+        :param center: ``(cx, cy)`` in pixels, ``((width - 1) / 2, (height - 1) / 2)``
+        :return: 3x3 homogeneous matrix mapping ``x_from`` pixels to ``x_to`` pixels
+        """
+        linear = self.linear()
+        c = np.asarray(center, dtype=np.float64)
+        result = np.eye(3)
+        result[:2, :2] = linear
+        result[:2, 2] = c - linear @ c + (self.tx, self.ty)
+        return result
+
+    @classmethod
+    def from_matrix(cls, matrix: np.ndarray, center: Center) -> 'Motion':
+        """
+        Take the closest similarity (about ``center``) of a 2x3 or 3x3 pixel matrix.
+
+        For an affine matrix the shear and aspect are dropped: scale is the root of the
+        determinant and the angle that of the rotation part.
+
+        :param matrix: 2x3 or 3x3 float pixel matrix mapping ``x_from`` to ``x_to``
+        :param center: ``(cx, cy)`` in pixels
+        :return: the motion
+        """
+        linear = np.asarray(matrix, dtype=np.float64)[:2, :2]
+        offset = np.asarray(matrix, dtype=np.float64)[:2, 2]
+        c = np.asarray(center, dtype=np.float64)
+        theta = math.atan2(linear[1, 0] - linear[0, 1], linear[0, 0] + linear[1, 1])
+        scale = math.sqrt(max(abs(np.linalg.det(linear)), 1e-12))
+        tx, ty = offset + linear @ c - c
+        return cls(scale, theta, float(tx), float(ty))
+
+
+IDENTITY = Motion()
+
+
+def image_center(width: int, height: int) -> Center:
+    """
+    Return the centre of an image in pixel coordinates.
+
+    :param width: image width in pixels
+    :param height: image height in pixels
+    :return: ``((width - 1) / 2, (height - 1) / 2)``
+    """
+    return ((width - 1) / 2.0, (height - 1) / 2.0)

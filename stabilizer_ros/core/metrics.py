@@ -1,0 +1,98 @@
+"""
+Stabilization quality metrics.
+
+- ITF, the inter-frame transformation fidelity: the mean PSNR (dB) of consecutive grey frames.
+- Jitter: with ``e_j`` the difference between the derived and the optimal translation of
+  frame j, the RMS (pixels) of its frame-to-frame change ``e_j - e_(j-1)``. Taking the change
+  keeps the step a removed jump leaves, and slow drift, from counting as jitter. Jitter
+  attenuation is ``J_stabilized / J_original``: below 1 is better, the paper reaches < 0.1.
+- RMSE of estimated against ground-truth parameters.
+"""
+
+from typing import Iterable, Optional, Sequence
+
+import cv2
+import numpy as np
+
+from .geometry import Motion
+
+
+def psnr(first: np.ndarray, second: np.ndarray, peak: float = 255.0) -> float:
+    """
+    Return the peak signal-to-noise ratio of two same-size images, in dB.
+
+    :param first: image
+    :param second: image of the same shape
+    :param peak: the largest possible pixel value
+    :return: PSNR in dB (infinite for identical images)
+    """
+    error = np.mean((first.astype(np.float64) - second.astype(np.float64)) ** 2)
+    return float('inf') if error == 0 else float(10.0 * np.log10(peak ** 2 / error))
+
+
+def central_region(image: np.ndarray, fraction: float) -> np.ndarray:
+    """
+    Return the centred crop holding ``fraction`` of the width and of the height.
+
+    :param image: HxW or HxWxC image
+    :param fraction: in (0, 1]
+    :return: a view of the crop
+    """
+    height, width = image.shape[:2]
+    margin_y, margin_x = round(height * (1 - fraction) / 2), round(width * (1 - fraction) / 2)
+    return image[margin_y:height - margin_y, margin_x:width - margin_x]
+
+
+def itf(frames: Iterable[np.ndarray], region: float = 1.0) -> float:
+    """
+    Return the inter-frame transformation fidelity: mean PSNR of consecutive grey frames, dB.
+
+    Identical consecutive frames are skipped, since their PSNR is infinite.
+
+    :param frames: the sequence, uint8, grey or BGR
+    :param region: fraction of width and height, centred, that counts
+    :return: mean PSNR in dB (NaN for fewer than two frames)
+    """
+    values, previous = [], None
+    for frame in frames:
+        grey = frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        grey = central_region(grey, region)
+        if previous is not None:
+            value = psnr(previous, grey)
+            if np.isfinite(value):
+                values.append(value)
+        previous = grey
+    return float(np.mean(values)) if values else float('nan')
+
+
+def jitter(derived: Sequence[Motion], optimal: Sequence[Motion],
+           frames: Optional[Sequence[int]] = None) -> float:
+    """
+    Return the RMS translational jitter of a path against the optimal one, in pixels.
+
+    With ``e_j`` the translation of frame j's derived path minus the optimal one, the jitter
+    is the RMS of ``e_j - e_(j-1)`` over consecutive frames that both count.
+
+    :param derived: the path the video shows, one motion per frame
+    :param optimal: the intended path, one motion per frame
+    :param frames: indices of the frames that count (all by default)
+    :return: RMS frame-to-frame change of the translation error, pixels
+    """
+    errors = np.array([(d.tx - o.tx, d.ty - o.ty) for d, o in zip(derived, optimal)])
+    counted = np.zeros(len(errors), dtype=bool)
+    counted[list(range(len(errors)) if frames is None else frames)] = True
+    pairs = counted[1:] & counted[:-1]
+    changes = np.diff(errors, axis=0)[pairs]
+    return float(np.sqrt(np.mean(np.sum(changes ** 2, axis=1))))
+
+
+def rmse(estimated: Sequence[float], truth: Sequence[float]) -> float:
+    """
+    Return the root mean square error of estimates against the truth.
+
+    :param estimated: estimated values
+    :param truth: true values, same length
+    :return: RMSE in the values' unit
+    """
+    difference = np.asarray(estimated, dtype=np.float64) - np.asarray(truth, dtype=np.float64)
+    return float(np.sqrt(np.mean(difference ** 2)))

@@ -1,0 +1,231 @@
+"""The streaming stabilizer: one output frame per input frame, ``window_after`` frames late."""
+
+from collections import Counter, deque
+from dataclasses import dataclass
+import math
+import time
+from typing import Deque, Dict, List, Optional, Tuple
+
+import numpy as np
+
+from .compensation import Compensator
+from .config import StabilizerConfig
+from .estimation import (FIRST_FRAME, make_estimator, MotionEstimate, REPEATED,
+                         to_estimation_grey)
+from .freeze import FreezeDecision, FreezeDetector, mean_abs_difference
+from .geometry import IDENTITY, Motion
+from .intention import intention_at
+
+BREAK_SIZE_CHANGED = 'size_changed'
+STAGES = ('prepare', 'estimate', 'filter', 'warp')
+BREAK_STAMP_BACKWARDS = 'stamp_backwards'
+
+
+@dataclass(frozen=True)
+class StabilizedFrame:
+    """
+    One output frame and everything known about it.
+
+    ``inter_frame`` is the measured ``cur_from_prev`` (kept even when the frame is frozen; the
+    path then moves by the identity instead). ``path`` and ``intention`` are ``cur_from_first``
+    since the stream (segment) began; ``correction`` is ``stabilized_from_raw`` as applied,
+    ``intention ∘ path⁻¹`` (intention minus measured: exact for log-scale and angle), possibly
+    clamped; ``warp`` is the 2x3 ``output_from_input`` pixel matrix, zoom included.
+    """
+
+    image: np.ndarray
+    index: int
+    stamp: float
+    inter_frame: Motion
+    estimate: MotionEstimate
+    freeze: FreezeDecision
+    path: Motion
+    intention: Motion
+    correction: Motion
+    warp: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Pending:
+    image: np.ndarray
+    index: int
+    stamp: float
+    estimate: MotionEstimate
+    freeze: FreezeDecision
+    path: Motion
+
+
+class _Segment:
+    """The state of one continuous stream of same-size frames."""
+
+    def __init__(self, config: StabilizerConfig, image: np.ndarray) -> None:
+        height, width = image.shape[:2]
+        self.size = (width, height)
+        self.signature = (image.shape, image.dtype)
+        self.estimator = make_estimator(config.estimation)
+        self.detector = FreezeDetector(config.freeze, width, height)
+        self.compensator = Compensator(config.compensation, width, height)
+        window = config.intention.window_before + config.intention.window_after + 1
+        self.paths: Deque[np.ndarray] = deque(maxlen=window)
+        self.pending: Deque[_Pending] = deque()
+        self.path = IDENTITY
+        self.grey: Optional[np.ndarray] = None
+        self.last_image: Optional[np.ndarray] = None
+        self.last_stamp = -math.inf
+
+
+class Stabilizer:
+    """
+    Stabilize a stream frame by frame with the paper's method.
+
+    ``push`` measures a frame, detects freezes and returns the frames whose future window is
+    complete; ``flush`` returns the rest and ends the stream. A change of frame size, channels
+    or dtype, or a stamp going backwards, ends the current segment (its frames are flushed
+    first, in the same ``push``) and starts a new one; ``segment_breaks`` counts them by reason.
+    ``stage_seconds`` holds the time the last ``push`` spent in each of ``STAGES``.
+    The stabilizer keeps a reference to each input image until it has been output.
+    """
+
+    def __init__(self, config: Optional[StabilizerConfig] = None) -> None:
+        """
+        Create a stabilizer.
+
+        :param config: the configuration (defaults to the paper's settings)
+        :raises ValueError: when the configured estimation method is unavailable
+        """
+        self._config = config or StabilizerConfig()
+        self._segment: Optional[_Segment] = None
+        self._frames_in = 0
+        make_estimator(self._config.estimation)
+        self.segment_breaks: Counter = Counter()
+        self.stage_seconds: Dict[str, float] = dict.fromkeys(STAGES, 0.0)
+
+    @property
+    def config(self) -> StabilizerConfig:
+        """Return the configuration in use."""
+        return self._config
+
+    def configure(self, config: StabilizerConfig) -> List[StabilizedFrame]:
+        """
+        Switch to a new configuration from the next frame on.
+
+        A change of the intention window ends the segment (its frames are flushed and
+        returned); other changes keep the path and the frames held.
+
+        :param config: the new configuration
+        :return: frames flushed by the change (often none)
+        :raises ValueError: when the new estimation method is unavailable (nothing changes)
+        """
+        estimator = make_estimator(config.estimation)
+        flushed = self.flush() if config.intention != self._config.intention else []
+        segment = self._segment
+        if segment is not None and config.estimation != self._config.estimation:
+            segment.grey = to_estimation_grey(segment.last_image, config.estimation.scale)
+            segment.estimator = estimator
+            estimator.start(segment.grey, segment.size)
+        if segment is not None:
+            segment.detector.config = config.freeze
+            segment.compensator = Compensator(config.compensation, *segment.size)
+        self._config = config
+        return flushed
+
+    def push(self, image: np.ndarray, stamp: float) -> List[StabilizedFrame]:
+        """
+        Add a frame; return the frames that are now complete, oldest first.
+
+        :param image: HxW or HxWxC (C in 1, 3, 4) array, uint8 or uint16
+        :param stamp: the frame's time in seconds
+        :return: zero or more stabilized frames
+        :raises ValueError: when the image or stamp cannot be used (nothing is changed)
+        """
+        _check_input(image, stamp)
+        outputs = self._break_segment_if_needed(image, stamp)
+        self.stage_seconds = dict.fromkeys(STAGES, 0.0)
+        start = time.perf_counter()
+        segment = self._segment
+        grey = to_estimation_grey(image, self._config.estimation.scale)
+        prepared = time.perf_counter()
+        estimate, difference = self._measure(segment, grey)
+        decision = segment.detector.decide(estimate, stamp, difference)
+        measured = time.perf_counter()
+        segment.path = segment.path.then(IDENTITY if decision.frozen else estimate.motion)
+        segment.paths.append(segment.path.vector())
+        segment.pending.append(_Pending(image, self._frames_in, stamp, estimate, decision,
+                                        segment.path))
+        segment.grey, segment.last_image, segment.last_stamp = grey, image, stamp
+        self._frames_in += 1
+        self.stage_seconds['prepare'] = prepared - start
+        self.stage_seconds['estimate'] = measured - prepared
+        while len(segment.pending) > self._config.intention.window_after:
+            outputs.append(self._emit(segment))
+        return outputs
+
+    def flush(self) -> List[StabilizedFrame]:
+        """
+        Return every frame still held and end the stream; the next push starts a new one.
+
+        :return: the remaining frames, oldest first
+        """
+        segment, self._segment = self._segment, None
+        outputs = []
+        while segment is not None and segment.pending:
+            outputs.append(self._emit(segment))
+        return outputs
+
+    def _break_segment_if_needed(self, image: np.ndarray,
+                                 stamp: float) -> List[StabilizedFrame]:
+        segment = self._segment
+        reason = None
+        if segment is not None and segment.signature != (image.shape, image.dtype):
+            reason = BREAK_SIZE_CHANGED
+        elif segment is not None and stamp < segment.last_stamp:
+            reason = BREAK_STAMP_BACKWARDS
+        outputs = []
+        if reason is not None:
+            self.segment_breaks[reason] += 1
+            outputs = self.flush()
+        if self._segment is None:
+            self._segment = _Segment(self._config, image)
+        return outputs
+
+    def _measure(self, segment: _Segment, grey: np.ndarray) -> Tuple[MotionEstimate, float]:
+        if segment.grey is None:
+            segment.estimator.start(grey, segment.size)
+            return FIRST_FRAME, math.nan
+        difference = mean_abs_difference(grey, segment.grey)
+        if segment.detector.is_repeat(difference):
+            return REPEATED, difference
+        return segment.estimator.estimate(grey), difference
+
+    def _emit(self, segment: _Segment) -> StabilizedFrame:
+        start = time.perf_counter()
+        frame = segment.pending.popleft()
+        paths = np.array(segment.paths)
+        position = len(paths) - 1 - len(segment.pending)
+        intention = Motion.from_vector(intention_at(paths, position, self._config.intention))
+        correction, warp = segment.compensator.warp_for(frame.path.inverse().then(intention))
+        filtered = time.perf_counter()
+        image = segment.compensator.apply(frame.image, warp)
+        self.stage_seconds['filter'] += filtered - start
+        self.stage_seconds['warp'] += time.perf_counter() - filtered
+        return StabilizedFrame(
+            image=image, index=frame.index,
+            stamp=frame.stamp, inter_frame=frame.estimate.motion, estimate=frame.estimate,
+            freeze=frame.freeze, path=frame.path, intention=intention, correction=correction,
+            warp=warp)
+
+
+def _check_input(image: np.ndarray, stamp: float) -> None:
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f'image must be a numpy array, got {type(image).__name__}')
+    channels = 1 if image.ndim == 2 else (image.shape[2] if image.ndim == 3 else 0)
+    if channels not in (1, 3, 4):
+        raise ValueError(f'image must be HxW or HxWxC with C in 1, 3, 4; got {image.shape}')
+    if image.shape[0] < 16 or image.shape[1] < 16:
+        raise ValueError(f'image must be at least 16x16 pixels, got {image.shape[1]}x'
+                         f'{image.shape[0]}')
+    if image.dtype != np.uint8 and not (image.dtype == np.uint16 and channels == 1):
+        raise ValueError(f'image must be uint8, or uint16 with one channel; got {image.dtype} '
+                         f'with {channels}')
+    if not math.isfinite(stamp):
+        raise ValueError(f'stamp must be a finite number of seconds, got {stamp}')

@@ -1,0 +1,208 @@
+"""
+A deterministic shaky drone-like sequence with its ground truth.
+
+A textured scene is filmed by a camera that follows a smooth intended path (a slow pan with a
+gentle weave, roll and zoom) plus drone jitter: propeller-rate vibration, aliased to high
+frame-rate frequencies, a roll wobble and a little noise. A lossy link adds freeze bursts (the
+last frame repeated, after which the camera has moved on by a jump) and dropped frames (a stamp
+gap). Frames are rendered on demand, so a long sequence costs no memory.
+"""
+
+from dataclasses import dataclass
+import math
+from typing import Dict, Iterator, List, Sequence, Tuple
+
+import cv2
+import numpy as np
+
+from .geometry import image_center, Motion
+
+_NOISE_FIELDS = 7
+
+
+@dataclass(frozen=True)
+class FreezeBurst:
+    """``length`` frames repeat the frame before ``start``; then the camera jumps by ``jump``."""
+
+    start: int
+    length: int
+    jump: Motion
+
+
+@dataclass(frozen=True)
+class Drop:
+    """``count`` frames are lost before output frame ``start``: its stamp jumps."""
+
+    start: int
+    count: int
+
+
+class ShakySequence:
+    """A generated sequence: ``frame(i)``, ``stamps`` and the truth for every output frame."""
+
+    def __init__(self, width: int = 640, height: int = 480, frames: int = 200,
+                 fps: float = 30.0, seed: int = 1, jitter_px: float = 4.0,
+                 bursts: Sequence[FreezeBurst] = (), drops: Sequence[Drop] = (),
+                 channels: int = 3, noise: float = 1.0) -> None:
+        """
+        Lay out the sequence and its truth.
+
+        :param width: frame width in pixels
+        :param height: frame height in pixels
+        :param frames: number of frames delivered (after drops)
+        :param fps: nominal frame rate
+        :param seed: random seed; the same seed gives the same sequence
+        :param jitter_px: amplitude of the translational jitter, pixels at 640 wide
+        :param bursts: freeze bursts to inject
+        :param drops: dropped-frame gaps to inject
+        :param channels: 1 (mono8) or 3 (bgr8)
+        :param noise: standard deviation of the sensor noise, grey levels
+        """
+        self.width, self.height, self.fps = width, height, fps
+        self._rng = np.random.default_rng(seed)
+        self._channels = channels
+        delivered = _delivered_camera_frames(frames, drops, bursts)
+        camera_frames = delivered[-1] + 1
+        intended, jitter = self._paths(camera_frames, jitter_px * width / 640.0)
+        intended = _with_jumps(intended, delivered, bursts)
+        self._shown = _shown_frames(frames, bursts)
+        self.stamps = np.array([camera / fps for camera in delivered])
+        self.intended_path: List[Motion] = [intended[delivered[i]] for i in range(frames)]
+        self.true_path: List[Motion] = [
+            Motion.from_vector(intended[delivered[self._shown[i]]].vector()
+                               + jitter[delivered[self._shown[i]]]) for i in range(frames)]
+        self.expected_freezes = _expected_freezes(bursts, drops)
+        self._scene, self._scene_offset = self._make_scene()
+        self._noise_bank = [
+            (self._rng.standard_normal((height, width, 3), dtype=np.float32) * noise)
+            .round().astype(np.int16) for _ in range(_NOISE_FIELDS)]
+
+    @property
+    def true_inter_frame(self) -> List[Motion]:
+        """Return the true ``cur_from_prev`` of every frame (identity for the first)."""
+        return [Motion()] + [self.true_path[i - 1].inverse().then(self.true_path[i])
+                             for i in range(1, len(self.true_path))]
+
+    def __len__(self) -> int:
+        """Return the number of frames."""
+        return len(self.true_path)
+
+    def __iter__(self) -> Iterator[Tuple[np.ndarray, float]]:
+        """Yield ``(image, stamp)`` for every frame."""
+        for index in range(len(self)):
+            yield self.frame(index), float(self.stamps[index])
+
+    def frame(self, index: int) -> np.ndarray:
+        """
+        Render one frame.
+
+        :param index: frame number
+        :return: HxWx3 (or HxW) uint8 image
+        """
+        shown = self._shown[index]
+        center = image_center(self.width, self.height)
+        frame_from_first = self.true_path[shown].matrix(center)
+        first_from_scene = np.array([[1.0, 0.0, -self._scene_offset[0]],
+                                     [0.0, 1.0, -self._scene_offset[1]], [0.0, 0.0, 1.0]])
+        warp = (frame_from_first @ first_from_scene)[:2]
+        image = cv2.warpAffine(self._scene, warp, (self.width, self.height),
+                               flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        image = cv2.add(image, self._noise_bank[shown % len(self._noise_bank)], dtype=cv2.CV_8U)
+        return image if self._channels == 3 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+
+    def _paths(self, count: int, amplitude: float) -> Tuple[List[Motion], np.ndarray]:
+        k = np.arange(count, dtype=np.float64)
+        rng = self._rng
+        pan = 1.2 * self.width / 640.0
+        intended = np.stack([
+            0.02 * np.sin(2 * math.pi * k / 400.0),
+            0.03 * np.sin(2 * math.pi * k / 300.0),
+            pan * k + 20.0 * np.sin(2 * math.pi * k / 250.0),
+            15.0 * np.sin(2 * math.pi * k / 180.0 + 1.0)], axis=1)
+        jitter = np.zeros((count, 4))
+        for column, size in ((0, 0.002), (1, 0.004), (2, amplitude), (3, amplitude)):
+            for frequency in rng.uniform(0.2, 0.48, size=3):
+                phase = rng.uniform(0, 2 * math.pi)
+                jitter[:, column] += size / 2.0 * np.sin(2 * math.pi * frequency * k + phase)
+            jitter[:, column] += rng.normal(0.0, size / 10.0, count)
+        return [Motion.from_vector(row) for row in intended], jitter
+
+    def _make_scene(self) -> Tuple[np.ndarray, Tuple[float, float]]:
+        """Texture a canvas large enough for every frame of the path."""
+        corners = np.array([(0, 0), (self.width - 1, 0), (0, self.height - 1),
+                            (self.width - 1, self.height - 1)], dtype=np.float64)
+        center = image_center(self.width, self.height)
+        reach = []
+        for motion in self.true_path:
+            inverse = motion.inverse().matrix(center)
+            reach.append(corners @ inverse[:2, :2].T + inverse[:2, 2])
+        reach = np.concatenate(reach)
+        low = np.floor(reach.min(axis=0)) - 8
+        high = np.ceil(reach.max(axis=0)) + 8
+        scene_width, scene_height = int(high[0] - low[0]), int(high[1] - low[1])
+        return _texture(scene_width, scene_height, self._rng), (-low[0], -low[1])
+
+
+def _delivered_camera_frames(frames: int, drops: Sequence[Drop],
+                             bursts: Sequence[FreezeBurst]) -> List[int]:
+    """Map each delivered frame to the camera frame it was taken at."""
+    lost = {drop.start: drop.count for drop in drops}
+    camera, delivered = 0, []
+    for index in range(frames):
+        camera += lost.get(index, 0)
+        delivered.append(camera)
+        camera += 1
+    return delivered
+
+
+def _with_jumps(intended: List[Motion], delivered: List[int],
+                bursts: Sequence[FreezeBurst]) -> List[Motion]:
+    """Add each burst's jump to the intended path from the end of the burst on."""
+    result = list(intended)
+    for burst in bursts:
+        first = delivered[burst.start + burst.length]
+        offset = burst.jump.vector()
+        for camera in range(first, len(result)):
+            result[camera] = Motion.from_vector(result[camera].vector() + offset)
+    return result
+
+
+def _shown_frames(frames: int, bursts: Sequence[FreezeBurst]) -> List[int]:
+    shown = list(range(frames))
+    for burst in bursts:
+        for index in range(burst.start, burst.start + burst.length):
+            shown[index] = shown[burst.start - 1]
+    return shown
+
+
+def _expected_freezes(bursts: Sequence[FreezeBurst], drops: Sequence[Drop]) -> Dict[int, str]:
+    """Return the frozen frames a correct detector flags, with their reasons."""
+    expected = {}
+    for burst in bursts:
+        for index in range(burst.start, burst.start + burst.length):
+            expected[index] = 'repeated_frame'
+        jump = burst.jump
+        expected[burst.start + burst.length] = (
+            'scale' if abs(math.log(jump.scale)) > 0.0 else
+            'rotation' if jump.theta else 'translation_x' if jump.tx else 'translation_y')
+    for drop in drops:
+        expected[drop.start] = 'stamp_gap'
+    return expected
+
+
+def _texture(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
+    """Multi-octave colour noise with random shapes, so there are corners at every scale."""
+    scene = np.zeros((height, width, 3), np.float32)
+    for cell, weight in ((4, 60.0), (16, 70.0), (64, 80.0)):
+        small = rng.random((height // cell + 2, width // cell + 2, 3)).astype(np.float32)
+        scene += weight * cv2.resize(small, (width, height), interpolation=cv2.INTER_CUBIC)
+    scene = np.clip(scene, 0, 255).astype(np.uint8)
+    for _ in range(width * height // 2500):
+        colour = tuple(int(c) for c in rng.integers(0, 256, 3))
+        x, y = int(rng.integers(0, width)), int(rng.integers(0, height))
+        size = int(rng.integers(4, 30))
+        if rng.random() < 0.5:
+            cv2.rectangle(scene, (x, y), (x + size, y + size), colour, -1)
+        else:
+            cv2.circle(scene, (x, y), size // 2, colour, -1)
+    return scene
