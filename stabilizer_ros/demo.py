@@ -14,8 +14,8 @@ from typing import List, Optional, Sequence
 import cv2
 import numpy as np
 
-from .core import Motion, StabilizedFrame, Stabilizer, StabilizerConfig
 from .core import metrics
+from .core import Motion, StabilizedFrame, Stabilizer, StabilizerConfig
 from .core.synthetic import Drop, FreezeBurst, ShakySequence
 
 

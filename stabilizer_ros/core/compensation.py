@@ -28,8 +28,7 @@ class Compensator:
         self._size = (width, height)
         self._center = image_center(width, height)
         self._zoom = Motion(scale=config.zoom)
-        corners = [(0, 0), (width - 1, 0), (0, height - 1), (width - 1, height - 1)]
-        self._corners = np.array([(x, y, 1.0) for x, y in corners]).T
+        self._corners = ((0, 0), (width - 1, 0), (0, height - 1), (width - 1, height - 1))
 
     def warp_for(self, correction: Motion) -> Tuple[Motion, np.ndarray]:
         """
@@ -67,9 +66,13 @@ class Compensator:
 
     def _covers(self, correction: Motion) -> bool:
         """Tell whether every output corner maps back inside the input frame."""
-        source = np.linalg.inv(self._matrix(correction)) @ self._corners
+        matrix = self._zoom.inverse().then(correction.inverse()).matrix(self._center)
+        (a, b, c), (d, e, f) = matrix[:2].tolist()
         width, height = self._size
         tolerance = 1e-6
-        return bool(np.all(source[0] >= -tolerance) and np.all(source[0] <= width - 1 + tolerance)
-                    and np.all(source[1] >= -tolerance)
-                    and np.all(source[1] <= height - 1 + tolerance))
+        for x, y in self._corners:
+            source_x, source_y = a * x + b * y + c, d * x + e * y + f
+            if not (-tolerance <= source_x <= width - 1 + tolerance
+                    and -tolerance <= source_y <= height - 1 + tolerance):
+                return False
+        return True

@@ -17,7 +17,7 @@ STATUS_TOO_FEW_FEATURES = 'too_few_features'
 STATUS_FIT_FAILED = 'fit_failed'
 
 _MIN_SAMPLE = {'translation': 1, 'similarity': 2, 'affine': 3}
-_LK_WINDOW = (11, 11)
+_LK_WINDOW = (9, 9)
 _LK_LEVELS = 3
 _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 0.03)
 _FORWARD_BACKWARD_LIMIT = 0.5  # estimation-image pixels
@@ -44,12 +44,17 @@ def to_estimation_grey(image: np.ndarray, scale: float) -> np.ndarray:
     Return the 8-bit grey copy, downscaled by ``scale``, that motion is estimated on.
 
     Channel order does not matter for estimation, so 3 and 4 channels are read as BGR(A).
-    16-bit images are stretched from their own minimum to maximum.
+    16-bit images are stretched from their own minimum to maximum. The image is downscaled
+    before the grey conversion, which is then done on a quarter of the pixels.
 
     :param image: HxW, HxWx1, HxWx3 or HxWx4 array, uint8 or uint16
     :param scale: downscale factor in (0, 1]
     :return: HxW uint8 array
     """
+    if scale < 1.0:
+        height, width = image.shape[:2]
+        size = (max(16, round(width * scale)), max(16, round(height * scale)))
+        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
     if image.ndim == 3 and image.shape[2] == 3:
         grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     elif image.ndim == 3 and image.shape[2] == 4:
@@ -58,10 +63,6 @@ def to_estimation_grey(image: np.ndarray, scale: float) -> np.ndarray:
         grey = image.reshape(image.shape[:2])
     if grey.dtype != np.uint8:
         grey = cv2.normalize(grey, None, 0, 255, cv2.NORM_MINMAX, cv2.CV_8U)
-    if scale < 1.0:
-        height, width = grey.shape
-        size = (max(16, round(width * scale)), max(16, round(height * scale)))
-        grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
     return grey
 
 
@@ -207,14 +208,21 @@ class KltEstimator(MotionEstimator):
         return (corners * factor).astype(np.float32)
 
     def _track(self, grey: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """
+        Track the reference points forward, then check each track backward.
+
+        The backward pass starts at the original point and refines on the finest level only:
+        a correct track's patch pulls it back within the limit, a lost one's drifts away.
+        That is a third of the cost of a second full pyramidal track.
+        """
         if len(self._points) == 0:
             return np.zeros((0, 2), np.float32), np.zeros((0, 2), np.float32)
         forward, status, _ = cv2.calcOpticalFlowPyrLK(
             self._grey, grey, self._points, None, winSize=_LK_WINDOW, maxLevel=_LK_LEVELS,
             criteria=_LK_CRITERIA)
         backward, back_status, _ = cv2.calcOpticalFlowPyrLK(
-            grey, self._grey, forward, None, winSize=_LK_WINDOW, maxLevel=_LK_LEVELS,
-            criteria=_LK_CRITERIA)
+            grey, self._grey, forward, self._points.copy(), winSize=_LK_WINDOW, maxLevel=0,
+            criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
         error = np.linalg.norm((backward - self._points).reshape(-1, 2), axis=1)
         good = (status.ravel() == 1) & (back_status.ravel() == 1) & \
             (error < _FORWARD_BACKWARD_LIMIT)

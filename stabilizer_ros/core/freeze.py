@@ -3,6 +3,7 @@
 from collections import deque
 from dataclasses import dataclass
 import math
+import statistics
 from typing import Optional, Tuple
 
 import cv2
@@ -127,6 +128,6 @@ class FreezeDetector:
         if last is None or stamp <= last:
             return 0.0
         period = stamp - last
-        median = float(np.median(self._periods)) if self._periods else math.inf
+        median = statistics.median(self._periods) if self._periods else math.inf
         self._periods.append(period)
         return period / median

@@ -62,8 +62,10 @@ class Motion:
         :param later: the motion applied second
         :return: the composed motion
         """
-        tx, ty = later.linear() @ np.array([self.tx, self.ty]) + (later.tx, later.ty)
-        return Motion(self.scale * later.scale, self.theta + later.theta, float(tx), float(ty))
+        cos, sin = later.scale * math.cos(later.theta), later.scale * math.sin(later.theta)
+        return Motion(self.scale * later.scale, self.theta + later.theta,
+                      cos * self.tx - sin * self.ty + later.tx,
+                      sin * self.tx + cos * self.ty + later.ty)
 
     def inverse(self) -> 'Motion':
         """
@@ -71,9 +73,10 @@ class Motion:
 
         :return: the inverse motion
         """
-        inverse_linear = Motion(1.0 / self.scale, -self.theta).linear()
-        tx, ty = -inverse_linear @ np.array([self.tx, self.ty])
-        return Motion(1.0 / self.scale, -self.theta, float(tx), float(ty))
+        scale = 1.0 / self.scale
+        cos, sin = scale * math.cos(self.theta), scale * math.sin(self.theta)
+        return Motion(scale, -self.theta, -(cos * self.tx + sin * self.ty),
+                      -(cos * self.ty - sin * self.tx))
 
     def scaled(self, fraction: float) -> 'Motion':
         """
