@@ -78,6 +78,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='comma-separated WIDTHxHEIGHT list')
     parser.add_argument('--method', default='klt', help='estimation.method')
     args = parser.parse_args(argv)
+    if args.frames <= StabilizerConfig().intention.window_after:
+        parser.error('--frames must exceed intention.window_after, whose first frames '
+                     'produce no output and are not timed')
     cv2.setNumThreads(1)
     config = StabilizerConfig().with_values({'estimation.method': args.method})
     results = {}

@@ -99,10 +99,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     :return: process exit code
     """
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--frames', type=int, default=240, help='sequence length')
+    parser.add_argument('--frames', type=int, default=240, help='sequence length (>= 40)')
     parser.add_argument('--size', default='640x480', help='WIDTHxHEIGHT')
     parser.add_argument('--seed', type=int, default=7, help='random seed of the sequence')
     args = parser.parse_args(argv)
+    if args.frames < 40:
+        parser.error('--frames must be at least 40, to hold the injected freezes')
     width, height = (int(v) for v in args.size.lower().split('x'))
     cv2.setNumThreads(1)
     sequence = demo_sequence(width, height, args.frames, args.seed)

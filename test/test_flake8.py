@@ -12,6 +12,6 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.linter
 def test_flake8():
     """The code follows the ament_flake8 conventions."""
-    paths = [str(ROOT / name) for name in ('stabilizer_ros', 'test', 'setup.py')]
+    paths = [str(ROOT / name) for name in ('stabilizer_ros', 'test', 'launch', 'setup.py')]
     rc, errors = main_with_errors(argv=paths)
     assert rc == 0, f'Found {len(errors)} code style errors / warnings:\n' + '\n'.join(errors)

@@ -12,5 +12,5 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.mark.pep257
 def test_pep257():
     """The docstrings follow the ament_pep257 conventions."""
-    paths = [str(ROOT / name) for name in ('stabilizer_ros', 'test', 'setup.py')]
+    paths = [str(ROOT / name) for name in ('stabilizer_ros', 'test', 'launch', 'setup.py')]
     assert main(argv=paths) == 0, 'Found code style errors / warnings'

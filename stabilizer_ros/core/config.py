@@ -12,15 +12,28 @@ from typing import Any, Dict, Iterator, Mapping, Tuple
 Value = Any
 
 
-def _option(default: Value, description: str, *, low: float = None, high: float = None,
-            choices: Tuple[str, ...] = None, read_only: bool = False) -> Any:
+def option(default: Value, description: str, *, low: float = None, high: float = None,
+           choices: Tuple[str, ...] = None, read_only: bool = False) -> Any:
+    """
+    Declare a configuration field with its description and its valid values.
+
+    :param default: the default value; its type is the field's type
+    :param description: one line for users
+    :param low: smallest valid value (numbers)
+    :param high: largest valid value (numbers)
+    :param choices: the valid strings
+    :param read_only: True when a change needs a restart
+    :return: the dataclass field
+    """
     metadata = {'description': description, 'low': low, 'high': high, 'choices': choices,
                 'read_only': read_only}
     return field(default=default, metadata=metadata)
 
 
-class _Validated:
-    """Mixin: check every field against its metadata after construction."""
+class Validated:
+    """Mixin: check every field against its metadata after construction; ``prefix`` names it."""
+
+    prefix = ''
 
     def __post_init__(self) -> None:
         for spec in fields(self):
@@ -28,7 +41,8 @@ class _Validated:
             if type(spec.default) is float and type(value) is int:
                 value = float(value)
                 object.__setattr__(self, spec.name, value)
-            _check(type(self).prefix + '.' + spec.name, value, spec)
+            prefix = type(self).prefix
+            _check(f'{prefix}.{spec.name}' if prefix else spec.name, value, spec)
 
 
 def _check(name: str, value: Value, spec: Any) -> None:
@@ -43,66 +57,66 @@ def _check(name: str, value: Value, spec: Any) -> None:
 
 
 @dataclass(frozen=True)
-class EstimationConfig(_Validated):
+class EstimationConfig(Validated):
     """How inter-frame motion is measured."""
 
     prefix = 'estimation'
-    method: str = _option('klt', 'Feature method: klt tracking, orb/sift/surf matching',
-                          choices=('klt', 'orb', 'sift', 'surf'))
-    model: str = _option('similarity', 'Motion model fitted with RANSAC',
-                         choices=('similarity', 'translation', 'affine'))
-    max_features: int = _option(120, 'Most feature points detected per frame',
-                                low=10, high=5000)
-    scale: float = _option(0.5, 'Estimation runs on a copy downscaled by this factor',
-                           low=0.1, high=1.0)
-    ransac_threshold: float = _option(2.0, 'RANSAC inlier distance, full-resolution pixels',
-                                      low=0.1, high=50.0)
+    method: str = option('klt', 'Feature method: klt tracking, orb/sift/surf matching',
+                         choices=('klt', 'orb', 'sift', 'surf'))
+    model: str = option('similarity', 'Motion model fitted with RANSAC',
+                        choices=('similarity', 'translation', 'affine'))
+    max_features: int = option(120, 'Most feature points detected per frame',
+                               low=10, high=5000)
+    scale: float = option(0.5, 'Estimation runs on a copy downscaled by this factor',
+                          low=0.1, high=1.0)
+    ransac_threshold: float = option(2.0, 'RANSAC inlier distance, full-resolution pixels',
+                                     low=0.1, high=50.0)
 
 
 @dataclass(frozen=True)
-class FreezeConfig(_Validated):
+class FreezeConfig(Validated):
     """When a frame counts as a freeze or jump, so its motion is kept out of the filter."""
 
     prefix = 'freeze'
-    max_scale: float = _option(1.06, 'Inter-frame scale outside [1/max, max] is a jump',
-                               low=1.001, high=10.0)
-    max_rotation: float = _option(0.08, 'Inter-frame |roll| above this (rad) is a jump',
-                                  low=0.001, high=3.14159)
-    max_tx_ratio: float = _option(0.1, 'Inter-frame |tx| above this fraction of the width',
-                                  low=0.001, high=1.0)
-    max_ty_ratio: float = _option(0.1, 'Inter-frame |ty| above this fraction of the height',
-                                  low=0.001, high=1.0)
-    repeat_threshold: float = _option(0.5, 'Mean absolute grey difference (0-255) under '
-                                      'which a frame repeats the previous one; 0 disables',
-                                      low=0.0, high=50.0)
-    max_stamp_gap: float = _option(3.0, 'A stamp gap over this many median frame periods',
-                                   low=1.01, high=1000.0)
-    min_inliers: int = _option(12, 'Fewer RANSAC inliers than this is a failed estimate',
-                               low=3, high=5000)
+    max_scale: float = option(1.06, 'Inter-frame scale outside [1/max, max] is a jump',
+                              low=1.001, high=10.0)
+    max_rotation: float = option(0.08, 'Inter-frame |roll| above this (rad) is a jump',
+                                 low=0.001, high=3.14159)
+    max_tx_ratio: float = option(0.1, 'Inter-frame |tx| above this fraction of the width',
+                                 low=0.001, high=1.0)
+    max_ty_ratio: float = option(0.1, 'Inter-frame |ty| above this fraction of the height',
+                                 low=0.001, high=1.0)
+    repeat_threshold: float = option(0.5, 'Mean absolute grey difference (0-255) under '
+                                     'which a frame repeats the previous one; 0 disables',
+                                     low=0.0, high=50.0)
+    max_stamp_gap: float = option(3.0, 'A stamp gap over this many median frame periods',
+                                  low=1.01, high=1000.0)
+    min_inliers: int = option(12, 'Fewer RANSAC inliers than this is a failed estimate',
+                              low=3, high=5000)
 
 
 @dataclass(frozen=True)
-class IntentionConfig(_Validated):
+class IntentionConfig(Validated):
     """The motion-intention low-pass filter over the cumulative path."""
 
     prefix = 'intention'
-    window_before: int = _option(11, 'Past frames in the filter window', low=0, high=500)
-    window_after: int = _option(11, 'Future frames in the window, and so the output delay',
-                                low=0, high=500)
-    filter: str = _option('moving_average', 'Window weights',  # noqa: A003, the ROS name
-                          choices=('moving_average', 'gaussian'))
+    window_before: int = option(11, 'Past frames in the filter window', low=0, high=500)
+    window_after: int = option(11, 'Future frames in the window, and so the output delay',
+                               low=0, high=500)
+    filter: str = option('moving_average', 'Window weights',  # noqa: A003, the ROS name
+                         choices=('moving_average', 'gaussian'))
 
 
 @dataclass(frozen=True)
-class CompensationConfig(_Validated):
+class CompensationConfig(Validated):
     """How the correction is applied to the delayed frame."""
 
     prefix = 'compensation'
-    border: str = _option('crop_zoom', 'crop_zoom hides borders with a fixed zoom and clamps '
-                          'the correction; black, replicate and reflect fill them',
-                          choices=('crop_zoom', 'black', 'replicate', 'reflect'))
-    zoom: float = _option(1.1, 'Fixed zoom about the centre applied to every output frame',
-                          low=1.0, high=3.0)
+    border: str = option('crop_zoom', 'crop_zoom hides borders with a fixed zoom and clamps '
+                         'the correction; black, replicate and reflect fill them',
+                         choices=('crop_zoom', 'black', 'replicate', 'reflect'))
+    zoom: float = option(1.1, 'Fixed zoom about the centre applied to every output frame',
+                         low=1.0, high=3.0)
 
 
 _SECTIONS = {'estimation': EstimationConfig, 'freeze': FreezeConfig,

@@ -23,6 +23,7 @@ _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 0.03)
 _FORWARD_BACKWARD_LIMIT = 0.5  # estimation-image pixels
 _REDETECT_FRACTION = 0.5
 _RATIO_TEST = 0.8
+_TRANSLATION_HYPOTHESES = 200
 
 
 @dataclass(frozen=True)
@@ -90,9 +91,10 @@ def fit_model(prev_points: np.ndarray, cur_points: np.ndarray, model: str,
 
 def _fit_translation(prev_points: np.ndarray, cur_points: np.ndarray,
                      threshold: float) -> Tuple[Optional[np.ndarray], np.ndarray]:
-    """Try every pair's shift as the hypothesis; refine on the best one's inliers."""
+    """Try evenly spread pairs' shifts as hypotheses; refine on the best one's inliers."""
     shifts = (cur_points - prev_points).astype(np.float64)
-    distance = np.linalg.norm(shifts[:, None, :] - shifts[None, :, :], axis=2)
+    step = max(1, len(shifts) // _TRANSLATION_HYPOTHESES)
+    distance = np.linalg.norm(shifts[::step, None, :] - shifts[None, :, :], axis=2)
     support = distance < threshold
     inliers = support[np.argmax(support.sum(axis=1))]
     tx, ty = shifts[inliers].mean(axis=0)

@@ -3,6 +3,7 @@
 from collections import Counter, deque
 from dataclasses import dataclass
 import math
+import numbers
 import time
 from typing import Deque, Dict, List, Optional, Tuple
 
@@ -105,6 +106,16 @@ class Stabilizer:
         """Return the configuration in use."""
         return self._config
 
+    @property
+    def frames_in(self) -> int:
+        """Return how many frames were accepted: the index the next accepted frame gets."""
+        return self._frames_in
+
+    @property
+    def held(self) -> int:
+        """Return how many accepted frames wait for their future window."""
+        return 0 if self._segment is None else len(self._segment.pending)
+
     def configure(self, config: StabilizerConfig) -> List[StabilizedFrame]:
         """
         Switch to a new configuration from the next frame on.
@@ -139,8 +150,8 @@ class Stabilizer:
         :raises ValueError: when the image or stamp cannot be used (nothing is changed)
         """
         _check_input(image, stamp)
-        outputs = self._break_segment_if_needed(image, stamp)
         self.stage_seconds = dict.fromkeys(STAGES, 0.0)
+        outputs = self._break_segment_if_needed(image, stamp)
         start = time.perf_counter()
         segment = self._segment
         grey = to_estimation_grey(image, self._config.estimation.scale)
@@ -227,5 +238,5 @@ def _check_input(image: np.ndarray, stamp: float) -> None:
     if image.dtype != np.uint8 and not (image.dtype == np.uint16 and channels == 1):
         raise ValueError(f'image must be uint8, or uint16 with one channel; got {image.dtype} '
                          f'with {channels}')
-    if not math.isfinite(stamp):
+    if not isinstance(stamp, numbers.Real) or not math.isfinite(stamp):
         raise ValueError(f'stamp must be a finite number of seconds, got {stamp}')

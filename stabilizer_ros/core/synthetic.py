@@ -15,6 +15,7 @@ from typing import Dict, Iterator, List, Sequence, Tuple
 import cv2
 import numpy as np
 
+from .config import FreezeConfig
 from .geometry import image_center, Motion
 
 _NOISE_FIELDS = 7
@@ -58,6 +59,7 @@ class ShakySequence:
         :param channels: 1 (mono8) or 3 (bgr8)
         :param noise: standard deviation of the sensor noise, grey levels
         """
+        _check_events(frames, bursts, drops)
         self.width, self.height, self.fps = width, height, fps
         self._rng = np.random.default_rng(seed)
         self._channels = channels
@@ -141,6 +143,18 @@ class ShakySequence:
         high = np.ceil(reach.max(axis=0)) + 8
         scene_width, scene_height = int(high[0] - low[0]), int(high[1] - low[1])
         return _texture(scene_width, scene_height, self._rng), (-low[0], -low[1])
+
+
+def _check_events(frames: int, bursts: Sequence[FreezeBurst], drops: Sequence[Drop]) -> None:
+    for burst in bursts:
+        if burst.start < 1 or burst.start + burst.length >= frames or burst.length < 1:
+            raise ValueError(f'a freeze burst needs a frame before it and its jump frame after '
+                             f'it: {burst} does not fit in {frames} frames')
+    for drop in drops:
+        if not 1 <= drop.start < frames or drop.count + 1 <= FreezeConfig().max_stamp_gap:
+            raise ValueError(f'a drop must be inside the sequence and lose more than '
+                             f'{FreezeConfig().max_stamp_gap - 1:g} frames, so the default '
+                             f'freeze.max_stamp_gap flags it: {drop}')
 
 
 def _delivered_camera_frames(frames: int, drops: Sequence[Drop],

@@ -1,0 +1,61 @@
+"""The demo and benchmark command-line tools run and print their tables."""
+
+import cv2
+import pytest
+
+from stabilizer_ros import benchmark, demo
+from stabilizer_ros.core.stabilizer import STAGES
+
+
+@pytest.fixture(autouse=True)
+def restore_opencv_threads():
+    """Undo the tools' cv2.setNumThreads(1) so later tests keep their threads."""
+    threads = cv2.getNumThreads()
+    yield
+    cv2.setNumThreads(threads)
+
+
+def test_demo_runs_and_prints_the_summary(capsys):
+    """The demo exits with 0 and prints its ITF, jitter and freeze lines."""
+    assert demo.main(['--frames', '60', '--size', '320x240']) == 0
+    out = capsys.readouterr().out
+    assert '320x240' in out and '60 frames' in out
+    assert 'ITF' in out
+    assert 'jitter attenuation' in out
+    assert 'frames in / out             60 / 60' in out
+    assert 'frozen frames (reason)' in out
+
+
+def test_benchmark_runs_and_prints_a_table(capsys):
+    """The benchmark exits with 0 and prints one row per stage, the total and the fps."""
+    assert benchmark.main(['--frames', '30', '--sizes', '320x240']) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = [line for line in lines if 'median ms' in line]
+    assert len(header) == 1 and 'p95 ms' in header[0]
+    rows = [line.split() for line in lines if line.split()[:1] == ['320x240']]
+    assert [row[1] for row in rows] == list(STAGES) + ['total', 'fps']
+    for row in rows[:-1]:
+        median, p95 = float(row[2]), float(row[3])
+        assert 0.0 <= median <= p95
+    assert float(rows[-1][2]) > 0.0
+
+
+def test_benchmark_runs_another_method(capsys):
+    """The benchmark accepts an estimation method and names it."""
+    assert benchmark.main(['--frames', '20', '--sizes', '160x120,320x240',
+                           '--method', 'orb']) == 0
+    out = capsys.readouterr().out
+    assert 'estimation.method=orb' in out
+    assert '160x120' in out and '320x240' in out
+
+
+@pytest.mark.parametrize('tool, argv', [
+    (demo.main, ['--frames', '20']),
+    (benchmark.main, ['--frames', '11', '--sizes', '160x120']),
+])
+def test_too_few_frames_is_a_usage_error(tool, argv, capsys):
+    """A run too short for the injected freezes or the timed window is refused with a reason."""
+    with pytest.raises(SystemExit) as exit_info:
+        tool(argv)
+    assert exit_info.value.code == 2
+    assert '--frames must' in capsys.readouterr().err
