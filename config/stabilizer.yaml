@@ -1,0 +1,49 @@
+# Parameters of the stabilizer node (stabilizer_ros). Every parameter, with its default.
+# Use: stabilizer_node --ros-args --params-file config/stabilizer.yaml
+# The offline tools (stabilize_bag, stabilize_video) read the same file.
+stabilizer:
+  ros__parameters:
+    estimation:
+      # Feature method: klt tracking, orb/sift/surf matching (klt | orb | sift | surf)
+      method: klt
+      # Motion model fitted with RANSAC (similarity | translation | affine)
+      model: similarity
+      # Most feature points detected per frame [10, 5000]
+      max_features: 120
+      # Estimation runs on a copy downscaled by this factor [0.1, 1.0]
+      scale: 0.5
+      # RANSAC inlier distance, full-resolution pixels [0.1, 50.0]
+      ransac_threshold: 2.0
+    freeze:
+      # Inter-frame scale outside [1/max, max] is a jump [1.001, 10.0]
+      max_scale: 1.06
+      # Inter-frame |roll| above this (rad) is a jump [0.001, 3.14159]
+      max_rotation: 0.08
+      # Inter-frame |tx| above this fraction of the width [0.001, 1.0]
+      max_tx_ratio: 0.1
+      # Inter-frame |ty| above this fraction of the height [0.001, 1.0]
+      max_ty_ratio: 0.1
+      # Mean absolute grey difference (0-255) under which a frame repeats the previous one; 0 disables [0.0, 50.0]
+      repeat_threshold: 0.5
+      # A stamp gap over this many median frame periods [1.01, 1000.0]
+      max_stamp_gap: 3.0
+      # Fewer RANSAC inliers than this is a failed estimate [3, 5000]
+      min_inliers: 12
+    intention:
+      # Past frames in the filter window [0, 500]
+      window_before: 11
+      # Future frames in the window, and so the output delay [0, 500]
+      window_after: 11
+      # Window weights (moving_average | gaussian)
+      filter: moving_average
+    compensation:
+      # crop_zoom hides borders with a fixed zoom and clamps the correction; black, replicate and reflect fill them (crop_zoom | black | replicate | reflect)
+      border: crop_zoom
+      # Fixed zoom about the centre applied to every output frame [1.0, 3.0]
+      zoom: 1.1
+    # Seconds without input after which held frames are flushed, so a dead link strands nothing [0.05, 60.0]
+    flush_timeout: 1.0
+    # Subscribe image_raw/compressed (CompressedImage) instead of image_raw (Image) (read-only: needs a restart)
+    input_compressed: false
+    # Frames waiting for processing; beyond it the oldest is dropped and counted [1, 1000] (read-only: needs a restart)
+    queue_size: 60

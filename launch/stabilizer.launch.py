@@ -1,0 +1,37 @@
+"""Launch the stabilizer node with the package's parameters file and remappable topics."""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def generate_launch_description() -> LaunchDescription:
+    """
+    Describe the launch: one ``stabilizer`` node.
+
+    :return: the launch description
+    """
+    default_params = os.path.join(get_package_share_directory('stabilizer_ros'), 'config',
+                                  'stabilizer.yaml')
+    arguments = [
+        DeclareLaunchArgument('params_file', default_value=default_params,
+                              description='Parameters file of the stabilizer node'),
+        DeclareLaunchArgument('input', default_value='image_raw',
+                              description='Camera image topic to stabilize'),
+        DeclareLaunchArgument('output', default_value='image_stabilized',
+                              description='Stabilized image topic'),
+        DeclareLaunchArgument('namespace', default_value='',
+                              description='Namespace, one per camera'),
+    ]
+    node = Node(
+        package='stabilizer_ros', executable='stabilizer_node', name='stabilizer',
+        namespace=LaunchConfiguration('namespace'), output='screen',
+        parameters=[LaunchConfiguration('params_file')],
+        remappings=[('image_raw', LaunchConfiguration('input')),
+                    ('image_raw/compressed', [LaunchConfiguration('input'), '/compressed']),
+                    ('image_stabilized', LaunchConfiguration('output'))])
+    return LaunchDescription(arguments + [node])

@@ -1,0 +1,213 @@
+"""
+Image messages to and from numpy arrays, checked field by field.
+
+The functions read and fill messages by attribute only (``encoding``, ``height``, ``width``,
+``step``, ``is_bigendian``, ``data``, ``format``), so the node's rclpy messages and the bag
+tools' rosbags messages go through the same code.
+"""
+
+from dataclasses import dataclass
+import math
+import sys
+from typing import Any, Optional, Tuple
+
+import cv2
+import numpy as np
+
+from .core import FreezeDecision, Motion
+
+REASON_UNSUPPORTED_ENCODING = 'unsupported_encoding'
+REASON_ZERO_SIZE = 'zero_size'
+REASON_BAD_STEP = 'bad_step'
+REASON_TRUNCATED = 'truncated_data'
+REASON_OVERSIZED = 'oversized_data'
+REASON_ODD_WIDTH = 'odd_width'
+REASON_UNDECODABLE = 'undecodable_compressed'
+REASON_REJECTED_BY_CORE = 'unusable_image'
+
+
+@dataclass(frozen=True)
+class _Encoding:
+    dtype: Any
+    channels: int  # of the array the core sees
+    bytes_per_pixel: int
+    to_bgr: Optional[int] = None  # OpenCV code for packed YUV 4:2:2
+    chroma_first: bool = False  # UYVY packs U Y0 V Y1; YUYV packs Y0 U Y1 V
+
+
+ENCODINGS = {
+    'mono8': _Encoding(np.uint8, 1, 1), '8UC1': _Encoding(np.uint8, 1, 1),
+    'mono16': _Encoding(np.uint16, 1, 2), '16UC1': _Encoding(np.uint16, 1, 2),
+    'bgr8': _Encoding(np.uint8, 3, 3), 'rgb8': _Encoding(np.uint8, 3, 3),
+    '8UC3': _Encoding(np.uint8, 3, 3),
+    'bgra8': _Encoding(np.uint8, 4, 4), 'rgba8': _Encoding(np.uint8, 4, 4),
+    '8UC4': _Encoding(np.uint8, 4, 4),
+    'yuv422': _Encoding(np.uint8, 3, 2, cv2.COLOR_YUV2BGR_UYVY, True),
+    'uyvy': _Encoding(np.uint8, 3, 2, cv2.COLOR_YUV2BGR_UYVY, True),
+    'yuv422_yuy2': _Encoding(np.uint8, 3, 2, cv2.COLOR_YUV2BGR_YUY2, False),
+    'yuyv': _Encoding(np.uint8, 3, 2, cv2.COLOR_YUV2BGR_YUY2, False),
+}
+
+
+class BadImage(ValueError):
+    """An image message that cannot be used; ``reason`` is a short name for counting."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        """
+        Describe the problem.
+
+        :param reason: short machine-readable name, one of this module's ``REASON_*``
+        :param detail: a sentence for the log
+        """
+        super().__init__(detail)
+        self.reason = reason
+
+
+def image_to_array(msg: Any) -> np.ndarray:
+    """
+    Return the pixels of a ``sensor_msgs/Image`` as an array the core accepts.
+
+    Packed YUV 4:2:2 is converted to BGR; every other encoding is returned as stored
+    (a view of the message's buffer where possible, so keep the message while it is used).
+
+    :param msg: the image message
+    :return: HxW or HxWxC uint8 or uint16 array
+    :raises BadImage: when the encoding is unsupported or the fields do not add up
+    """
+    encoding = ENCODINGS.get(msg.encoding)
+    if encoding is None:
+        raise BadImage(REASON_UNSUPPORTED_ENCODING,
+                       f'unsupported encoding {msg.encoding!r}; supported: '
+                       f'{", ".join(sorted(ENCODINGS))}')
+    height, width, step = int(msg.height), int(msg.width), int(msg.step)
+    _check_layout(msg, encoding, height, width, step)
+    buffer = np.frombuffer(msg.data, np.uint8)
+    rows = buffer.reshape(height, step)[:, :width * encoding.bytes_per_pixel]
+    if encoding.to_bgr is not None:
+        return cv2.cvtColor(np.ascontiguousarray(rows).reshape(height, width, 2),
+                            encoding.to_bgr)
+    pixels = np.ascontiguousarray(rows).view(encoding.dtype)
+    if encoding.dtype == np.uint16 and bool(msg.is_bigendian) != (sys.byteorder == 'big'):
+        pixels = pixels.byteswap()
+    shape = (height, width) if encoding.channels == 1 else (height, width, encoding.channels)
+    return pixels.reshape(shape)
+
+
+def _check_layout(msg: Any, encoding: _Encoding, height: int, width: int, step: int) -> None:
+    if height <= 0 or width <= 0:
+        raise BadImage(REASON_ZERO_SIZE, f'image is {width}x{height}')
+    if step < width * encoding.bytes_per_pixel:
+        raise BadImage(REASON_BAD_STEP, f'step {step} is less than width {width} x '
+                       f'{encoding.bytes_per_pixel} bytes of {msg.encoding}')
+    size = len(msg.data)
+    if size < step * height:
+        raise BadImage(REASON_TRUNCATED, f'data holds {size} bytes, step x height is '
+                       f'{step * height}')
+    if size > step * height:
+        raise BadImage(REASON_OVERSIZED, f'data holds {size} bytes, step x height is only '
+                       f'{step * height}')
+    if encoding.to_bgr is not None and width % 2:
+        raise BadImage(REASON_ODD_WIDTH, f'{msg.encoding} needs an even width, got {width}')
+
+
+def compressed_to_array(msg: Any) -> np.ndarray:
+    """
+    Decode a ``sensor_msgs/CompressedImage`` (JPEG, PNG, ...) to mono8/mono16 or bgr8.
+
+    :param msg: the compressed image message
+    :return: HxW or HxWx3 array
+    :raises BadImage: when the data cannot be decoded
+    """
+    data = np.frombuffer(msg.data, np.uint8)
+    image = cv2.imdecode(data, cv2.IMREAD_ANYCOLOR | cv2.IMREAD_ANYDEPTH) if data.size else None
+    if image is None:
+        raise BadImage(REASON_UNDECODABLE, f'cannot decode {data.size} bytes of '
+                       f'{msg.format or "unknown format"!r}')
+    return image
+
+
+def encoding_of_decoded(image: np.ndarray) -> str:
+    """
+    Return the ROS encoding of an image decoded from a compressed message.
+
+    :param image: output of :func:`compressed_to_array`
+    :return: ``mono8``, ``mono16``, ``bgr8`` or ``bgra8``
+    """
+    if image.ndim == 2:
+        return 'mono16' if image.dtype == np.uint16 else 'mono8'
+    return 'bgra8' if image.shape[2] == 4 else 'bgr8'
+
+
+def array_to_image_fields(image: np.ndarray, encoding: str) -> Tuple[int, int, int, bytes]:
+    """
+    Pack a processed array back into the given encoding.
+
+    :param image: the array as returned by :func:`image_to_array` for ``encoding``
+    :param encoding: the ROS encoding to produce
+    :return: ``(height, width, step, data)`` with little-endian 16-bit data
+    """
+    spec = ENCODINGS[encoding]
+    height, width = image.shape[:2]
+    if spec.to_bgr is not None:
+        image = _bgr_to_yuv422(image, spec.chroma_first)
+    data = np.ascontiguousarray(image).astype(image.dtype.newbyteorder('<'), copy=False)
+    return height, width, width * spec.bytes_per_pixel, data.tobytes()
+
+
+def _bgr_to_yuv422(image: np.ndarray, chroma_first: bool) -> np.ndarray:
+    """Pack BGR into UYVY or YUYV, averaging the chroma of each pixel pair."""
+    yuv = cv2.cvtColor(image, cv2.COLOR_BGR2YUV)
+    height, width = image.shape[:2]
+    luma = yuv[:, :, 0]
+    pairs = yuv[:, :, 1:].reshape(height, width // 2, 2, 2).astype(np.uint16)
+    chroma = ((pairs[:, :, 0] + pairs[:, :, 1] + 1) // 2).astype(np.uint8)
+    packed = np.empty((height, width, 2), np.uint8)
+    luma_slot, chroma_slot = (1, 0) if chroma_first else (0, 1)
+    packed[:, :, luma_slot] = luma
+    packed[:, 0::2, chroma_slot] = chroma[:, :, 0]
+    packed[:, 1::2, chroma_slot] = chroma[:, :, 1]
+    return packed
+
+
+def stamp_seconds(stamp: Any) -> float:
+    """
+    Return a ``builtin_interfaces/Time`` as float seconds.
+
+    :param stamp: message with ``sec`` and ``nanosec``
+    :return: seconds
+    """
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def motion_fields(motion: Motion) -> Tuple[Tuple[float, float, float], Tuple[float, ...]]:
+    """
+    Map a motion onto a transform: translation (tx, ty, scale), rotation about the optical axis.
+
+    :param motion: the motion
+    :return: ``((x, y, z), (qx, qy, qz, qw))``
+    """
+    half = motion.theta / 2.0
+    return (motion.tx, motion.ty, motion.scale), (0.0, 0.0, math.sin(half), math.cos(half))
+
+
+def freeze_values(frame: Any, frozen_run: int, frozen_total: int) -> Tuple[Tuple[str, str], ...]:
+    """
+    Return the key/value pairs of one frame's freeze diagnostic.
+
+    :param frame: a :class:`stabilizer_ros.core.StabilizedFrame`
+    :param frozen_run: length of the frozen run this frame belongs to (0 when kept)
+    :param frozen_total: frames frozen since the start
+    :return: ``(key, value)`` string pairs
+    """
+    decision: FreezeDecision = frame.freeze
+    motion = frame.inter_frame
+    return (
+        ('frozen', str(decision.frozen).lower()), ('reason', decision.reason),
+        ('value', f'{decision.value:.6g}'), ('limit', f'{decision.limit:.6g}'),
+        ('scale', f'{motion.scale:.6f}'), ('theta', f'{motion.theta:.6f}'),
+        ('tx', f'{motion.tx:.3f}'), ('ty', f'{motion.ty:.3f}'),
+        ('inliers', str(frame.estimate.inliers)),
+        ('inlier_ratio', f'{frame.estimate.inlier_ratio:.3f}'),
+        ('frozen_run', str(frozen_run)), ('frozen_total', str(frozen_total)),
+        ('index', str(frame.index)),
+    )

@@ -1,0 +1,369 @@
+"""
+The ``stabilizer`` node: a thin ROS 2 adapter over :class:`stabilizer_ros.core.Stabilizer`.
+
+The subscription callback only queues messages; one worker thread decodes, stabilizes and
+publishes, so the executor stays free for parameter services and timers however slow a frame
+is. The queue is bounded: when processing falls behind, the oldest waiting frame is dropped and
+counted.
+"""
+
+import array
+from collections import Counter, deque
+import signal
+import sys
+import threading
+import time
+from typing import Any, Deque, Dict, List, Optional, Tuple
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import TransformStamped
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.qos_overriding_options import QoSOverridingOptions
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import CompressedImage, Image
+
+from . import conversions
+from .core import image_center, Motion, StabilizedFrame, Stabilizer
+from .core.estimation import make_estimator
+from .parameters import all_specs, descriptor, Settings
+
+NODE_NAME = 'stabilizer'
+_LOG_INTERVAL = 5.0  # seconds between repeats of one kind of warning
+_ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last frames
+_TIMING_SAMPLES = 300
+
+
+class _RateLimitedLog:
+    """Log each kind of problem at most once per interval, with the count since."""
+
+    def __init__(self, logger: Any) -> None:
+        self._logger = logger
+        self._last: Dict[str, float] = {}
+        self._suppressed: Counter = Counter()
+
+    def warning(self, kind: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last.get(kind, -_LOG_INTERVAL) < _LOG_INTERVAL:
+            self._suppressed[kind] += 1
+            return
+        repeats = self._suppressed.pop(kind, 0)
+        suffix = f' ({repeats} more since the last report)' if repeats else ''
+        self._logger.warning(text + suffix)
+        self._last[kind] = now
+
+
+class _Stats:
+    """Counters shared by the worker and the diagnostics timer (under the lock)."""
+
+    def __init__(self) -> None:
+        self.lock = threading.Lock()
+        self.frames_in = 0
+        self.frames_out = 0
+        self.frozen = 0
+        self.dropped = 0
+        self.rejected: Counter = Counter()
+        self.processing: Deque[float] = deque(maxlen=_TIMING_SAMPLES)
+        self.reported = (0, 0, time.monotonic())
+
+
+class StabilizerNode(Node):
+    """Subscribe ``image_raw``, publish ``image_stabilized``, motion and freeze topics."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """
+        Declare the parameters, create the publishers and start the worker.
+
+        :param kwargs: passed to :class:`rclpy.node.Node` (``parameter_overrides``, ...)
+        """
+        super().__init__(NODE_NAME, **kwargs)
+        self._specs = all_specs()
+        self._settings = self._declare_parameters()
+        self._accepted = self._settings
+        self._pending: Optional[Settings] = None
+        self._stabilizer = Stabilizer(self._settings.core)
+        self._held: Dict[int, Tuple[Any, str]] = {}
+        self._frozen_run = 0
+        self._stats = _Stats()
+        self._log = _RateLimitedLog(self.get_logger())
+        self._queue: Deque[Any] = deque()
+        self._wake = threading.Condition()
+        self._stopping = False
+        self._create_publishers()
+        self._input = None
+        self._connect_timer = self.create_timer(0.2, self._connect_input)
+        self._diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._worker = threading.Thread(target=self._work, name='stabilizer', daemon=True)
+        self._worker.start()
+        self._connect_input()
+
+    # -- set-up ---------------------------------------------------------------------------
+
+    def _declare_parameters(self) -> Settings:
+        for name, spec in self._specs.items():
+            self.declare_parameter(name, spec.default, descriptor(name, spec))
+        values = {name: self.get_parameter(name).value for name in self._specs}
+        return Settings().with_values(values)
+
+    def _create_publishers(self) -> None:
+        window = self._settings.core.intention
+        depth = max(10, window.window_after + self._settings.node.queue_size + 2)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
+                         reliability=ReliabilityPolicy.RELIABLE)
+        overrides = QoSOverridingOptions.with_default_policies()
+        self._image_pub = self.create_publisher(Image, 'image_stabilized', qos,
+                                                qos_overriding_options=overrides)
+        self._motion_pubs = {
+            name: self.create_publisher(TransformStamped, '~/' + name, qos,
+                                        qos_overriding_options=overrides)
+            for name in ('motion_intention', 'motion_measured', 'correction')}
+        self._freeze_pub = self.create_publisher(DiagnosticArray, '~/freeze', qos,
+                                                 qos_overriding_options=overrides)
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+    def _connect_input(self) -> None:
+        """Subscribe once a publisher is seen, with its reliability (as image_pipeline does)."""
+        if self._input is not None:
+            return
+        compressed = self._settings.node.input_compressed
+        topic = 'image_raw/compressed' if compressed else 'image_raw'
+        publishers = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+        if not publishers:
+            return
+        reliable = all(info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                       for info in publishers)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self._settings.node.queue_size,
+                         reliability=ReliabilityPolicy.RELIABLE if reliable
+                         else ReliabilityPolicy.BEST_EFFORT)
+        self._input = self.create_subscription(
+            CompressedImage if compressed else Image, topic, self._on_image, qos,
+            qos_overriding_options=QoSOverridingOptions.with_default_policies())
+        self._connect_timer.cancel()
+        self.get_logger().info(
+            f'subscribed {self.resolve_topic_name(topic)} '
+            f'({"reliable" if reliable else "best effort"}, matching its publishers)')
+
+    # -- parameters -----------------------------------------------------------------------
+
+    def _on_set_parameters(self, parameters: List[Any]) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters if p.name in self._specs}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            settings = self._accepted.with_values(changes)
+            make_estimator(settings.core.estimation)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        with self._wake:
+            self._accepted = self._pending = settings
+        return SetParametersResult(successful=True)
+
+    # -- input ----------------------------------------------------------------------------
+
+    def _on_image(self, msg: Any) -> None:
+        with self._wake:
+            if len(self._queue) >= self._settings.node.queue_size:
+                self._queue.popleft()
+                with self._stats.lock:
+                    self._stats.dropped += 1
+                self._log.warning('dropped', 'processing is behind: dropped the oldest '
+                                  'waiting frame')
+            self._queue.append(msg)
+            self._wake.notify()
+
+    def _next_message(self) -> Tuple[Optional[Any], bool]:
+        """Wait for a message; return ``(message, stopping)``, message None on timeout."""
+        with self._wake:
+            if not self._queue and not self._stopping:
+                self._wake.wait(self._settings.node.flush_timeout)
+            if self._queue:
+                return self._queue.popleft(), False
+            return None, self._stopping
+
+    # -- worker ---------------------------------------------------------------------------
+
+    def _work(self) -> None:
+        while True:
+            msg, stopping = self._next_message()
+            if stopping:
+                break
+            if msg is None:
+                self._publish_frames(self._stabilizer.flush())
+            else:
+                self._process(msg)
+        self._publish_frames(self._apply_settings() + self._stabilizer.flush())
+
+    def _apply_settings(self) -> List[StabilizedFrame]:
+        with self._wake:
+            settings, self._pending = self._pending, None
+        if settings is None:
+            return []
+        flushed = self._stabilizer.configure(settings.core)
+        self._settings = settings
+        return flushed
+
+    def _process(self, msg: Any) -> None:
+        start = time.perf_counter()
+        with self._stats.lock:
+            self._stats.frames_in += 1
+        outputs = self._apply_settings()
+        try:
+            image, encoding = self._decode(msg)
+            index = self._stabilizer.frames_in
+            self._held[index] = (msg.header, encoding)
+            try:
+                outputs += self._stabilizer.push(image, conversions.stamp_seconds(
+                    msg.header.stamp))
+            except ValueError as error:
+                del self._held[index]
+                raise conversions.BadImage(conversions.REASON_REJECTED_BY_CORE,
+                                           str(error)) from error
+        except conversions.BadImage as error:
+            with self._stats.lock:
+                self._stats.rejected[error.reason] += 1
+            self._log.warning(error.reason, f'rejected a frame ({error.reason}): {error}')
+        self._publish_frames(outputs)
+        with self._stats.lock:
+            self._stats.processing.append(time.perf_counter() - start)
+
+    def _decode(self, msg: Any) -> Tuple[np.ndarray, str]:
+        if isinstance(msg, CompressedImage):
+            image = conversions.compressed_to_array(msg)
+            return image, conversions.encoding_of_decoded(image)
+        return conversions.image_to_array(msg), msg.encoding
+
+    # -- output ---------------------------------------------------------------------------
+
+    def _publish_frames(self, frames: List[StabilizedFrame]) -> None:
+        for frame in frames:
+            header, encoding = self._held.pop(frame.index)
+            self._publish_image(frame, header, encoding)
+            height, width = frame.image.shape[:2]
+            warp = Motion.from_matrix(frame.warp, image_center(width, height))
+            for name, motion in (('motion_intention', frame.intention),
+                                 ('motion_measured', frame.path), ('correction', warp)):
+                self._motion_pubs[name].publish(_transform(header, name, motion))
+            self._publish_freeze(frame, header)
+
+    def _publish_image(self, frame: StabilizedFrame, header: Any, encoding: str) -> None:
+        height, width, step, data = conversions.array_to_image_fields(frame.image, encoding)
+        msg = Image(header=header, height=height, width=width, encoding=encoding,
+                    is_bigendian=0, step=step)
+        buffer = array.array('B')
+        buffer.frombytes(data)
+        msg.data = buffer
+        self._image_pub.publish(msg)
+
+    def _publish_freeze(self, frame: StabilizedFrame, header: Any) -> None:
+        self._frozen_run = self._frozen_run + 1 if frame.freeze.frozen else 0
+        with self._stats.lock:
+            self._stats.frames_out += 1
+            self._stats.frozen += int(frame.freeze.frozen)
+            total = self._stats.frozen
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if frame.freeze.frozen else DiagnosticStatus.OK,
+            name=f'{self.get_name()}: freeze', hardware_id=header.frame_id,
+            message=frame.freeze.reason if frame.freeze.frozen else 'kept',
+            values=[KeyValue(key=k, value=v) for k, v in
+                    conversions.freeze_values(frame, self._frozen_run, total)])
+        self._freeze_pub.publish(DiagnosticArray(header=header, status=[status]))
+
+    def _publish_diagnostics(self) -> None:
+        stats = self._stats
+        with stats.lock:
+            now = time.monotonic()
+            last_in, last_out, last_time = stats.reported
+            period = max(now - last_time, 1e-9)
+            timings = np.array(stats.processing) * 1e3
+            values = {
+                'input_rate_hz': f'{(stats.frames_in - last_in) / period:.1f}',
+                'output_rate_hz': f'{(stats.frames_out - last_out) / period:.1f}',
+                'processing_ms_median': f'{np.median(timings):.2f}' if timings.size else 'nan',
+                'processing_ms_p95': (f'{np.percentile(timings, 95):.2f}' if timings.size
+                                      else 'nan'),
+                'frames_in': str(stats.frames_in), 'frames_out': str(stats.frames_out),
+                'frames_frozen': str(stats.frozen), 'frames_dropped': str(stats.dropped),
+                'frames_rejected': str(sum(stats.rejected.values())),
+            }
+            values.update({f'rejected.{reason}': str(count)
+                           for reason, count in sorted(stats.rejected.items())})
+            problems = stats.dropped + sum(stats.rejected.values())
+            stats.reported = (stats.frames_in, stats.frames_out, now)
+        values.update({f'segment_breaks.{reason}': str(count) for reason, count in
+                       sorted(self._stabilizer.segment_breaks.items())})
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
+            name=f'{self.get_name()}: stabilizer', hardware_id=self.get_fully_qualified_name(),
+            message='frames dropped or rejected' if problems else 'ok',
+            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self._diagnostics_pub.publish(msg)
+
+    # -- shutdown -------------------------------------------------------------------------
+
+    def close(self, timeout: float = _ACK_TIMEOUT) -> bool:
+        """
+        Process what is queued, flush the held frames, and wait for them to be acknowledged.
+
+        :param timeout: seconds to wait for the subscribers' acknowledgements
+        :return: True when every reliable subscriber acknowledged everything
+        """
+        with self._wake:
+            self._stopping = True
+            self._wake.notify()
+        self._worker.join()
+        acked = [publisher.wait_for_all_acked(Duration(seconds=timeout))
+                 for publisher in [self._image_pub, self._freeze_pub,
+                                   *self._motion_pubs.values()]]
+        return all(acked)
+
+
+def _transform(header: Any, name: str, motion: Motion) -> TransformStamped:
+    msg = TransformStamped(header=header, child_frame_id=f'{header.frame_id}/{name}')
+    (msg.transform.translation.x, msg.transform.translation.y,
+     msg.transform.translation.z), rotation = conversions.motion_fields(motion)
+    (msg.transform.rotation.x, msg.transform.rotation.y, msg.transform.rotation.z,
+     msg.transform.rotation.w) = rotation
+    return msg
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """
+    Run the node until SIGINT or SIGTERM, then flush, wait for acknowledgements and exit 0.
+
+    rclpy's own signal handler would shut the context down before the held frames could be
+    published, so the node takes the signals itself.
+
+    :param args: command-line arguments, ``--ros-args ...`` included (``sys.argv`` by default)
+    :return: process exit code
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for number in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(number, lambda *_: stop.set())
+    node = StabilizerNode()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+        if not node.close():
+            node.get_logger().warning('not every subscriber acknowledged the last frames')
+    except ExternalShutdownException:
+        node.close(timeout=0.0)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
