@@ -9,7 +9,7 @@ PACKAGE = 'stabilizer_ros'
 # Everything a machine without a ROS install needs to run the package and its tests.
 STANDALONE = [
     'ros-jazzy-rclpy', 'ros-jazzy-common-interfaces', 'ros-jazzy-rmw-fastrtps-cpp',
-    'opencv-python-headless', 'numpy', 'rosbags', 'pyyaml', 'pytest',
+    'opencv-python-headless', 'numpy', 'rosbags', 'pyyaml', 'matplotlib', 'pytest',
     'ament-lint-flake8', 'ament-lint-pep257', 'flake8-builtins', 'flake8-comprehensions',
     'flake8-docstrings', 'flake8-import-order', 'flake8-quotes',
 ]
@@ -37,6 +37,7 @@ setup(
             'stabilizer_demo = stabilizer_ros.demo:main',
             'stabilizer_benchmark = stabilizer_ros.benchmark:main',
             'stabilizer_node = stabilizer_ros.node:main',
+            'stabilizer_node_benchmark = stabilizer_ros.node_benchmark:main',
         ],
     },
 )

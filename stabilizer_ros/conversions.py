@@ -138,20 +138,22 @@ def encoding_of_decoded(image: np.ndarray) -> str:
     return 'bgra8' if image.shape[2] == 4 else 'bgr8'
 
 
-def array_to_image_fields(image: np.ndarray, encoding: str) -> Tuple[int, int, int, bytes]:
+def array_to_image_fields(image: np.ndarray,
+                          encoding: str) -> Tuple[int, int, int, np.ndarray]:
     """
     Pack a processed array back into the given encoding.
 
     :param image: the array as returned by :func:`image_to_array` for ``encoding``
     :param encoding: the ROS encoding to produce
-    :return: ``(height, width, step, data)`` with little-endian 16-bit data
+    :return: ``(height, width, step, data)``; data is a flat uint8 array of the rows
+        (16-bit values little-endian), to copy into the message once
     """
     spec = ENCODINGS[encoding]
     height, width = image.shape[:2]
     if spec.to_bgr is not None:
         image = _bgr_to_yuv422(image, spec.chroma_first)
     data = np.ascontiguousarray(image).astype(image.dtype.newbyteorder('<'), copy=False)
-    return height, width, width * spec.bytes_per_pixel, data.tobytes()
+    return height, width, width * spec.bytes_per_pixel, data.reshape(-1).view(np.uint8)
 
 
 def _bgr_to_yuv422(image: np.ndarray, chroma_first: bool) -> np.ndarray:

@@ -31,12 +31,13 @@ from sensor_msgs.msg import CompressedImage, Image
 from . import conversions
 from .core import image_center, Motion, StabilizedFrame, Stabilizer
 from .core.estimation import make_estimator
-from .parameters import all_specs, descriptor, Settings
+from .parameters import descriptor
+from .settings import all_specs, NODE_NAME, Settings
 
-NODE_NAME = 'stabilizer'
 _LOG_INTERVAL = 5.0  # seconds between repeats of one kind of warning
 _ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last frames
 _TIMING_SAMPLES = 300
+REASON_INTERNAL_ERROR = 'internal_error'
 
 
 class _RateLimitedLog:
@@ -193,11 +194,19 @@ class StabilizerNode(Node):
             msg, stopping = self._next_message()
             if stopping:
                 break
-            if msg is None:
-                self._publish_frames(self._stabilizer.flush())
-            else:
-                self._process(msg)
+            try:
+                if msg is None:
+                    self._publish_frames(self._stabilizer.flush())
+                else:
+                    self._process(msg)
+            except Exception as error:  # noqa: B902, the worker must outlive any one frame
+                self._count_rejected(REASON_INTERNAL_ERROR, f'{type(error).__name__}: {error}')
         self._publish_frames(self._apply_settings() + self._stabilizer.flush())
+
+    def _count_rejected(self, reason: str, detail: str) -> None:
+        with self._stats.lock:
+            self._stats.rejected[reason] += 1
+        self._log.warning(reason, f'rejected a frame ({reason}): {detail}')
 
     def _apply_settings(self) -> List[StabilizedFrame]:
         with self._wake:
@@ -225,9 +234,7 @@ class StabilizerNode(Node):
                 raise conversions.BadImage(conversions.REASON_REJECTED_BY_CORE,
                                            str(error)) from error
         except conversions.BadImage as error:
-            with self._stats.lock:
-                self._stats.rejected[error.reason] += 1
-            self._log.warning(error.reason, f'rejected a frame ({error.reason}): {error}')
+            self._count_rejected(error.reason, str(error))
         self._publish_frames(outputs)
         with self._stats.lock:
             self._stats.processing.append(time.perf_counter() - start)

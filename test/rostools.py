@@ -37,7 +37,7 @@ def image_message(image: np.ndarray, stamp: float, encoding: str = 'bgr8',
     msg = Image(height=height, width=width, encoding=encoding, step=step, is_bigendian=0)
     msg.header.frame_id = frame_id
     set_stamp(msg.header, stamp)
-    msg.data = array.array('B', data)
+    msg.data = array.array('B', data.tobytes())
     return msg
 
 

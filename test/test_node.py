@@ -14,7 +14,7 @@ from stabilizer_ros import conversions
 from stabilizer_ros.core import Motion, Stabilizer, StabilizerConfig
 from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
 from stabilizer_ros.node import StabilizerNode
-from stabilizer_ros.parameters import all_specs
+from stabilizer_ros.settings import all_specs, load_params_file, Settings
 import yaml
 
 WIDTH, HEIGHT = 320, 240
@@ -252,3 +252,4 @@ def test_params_file_holds_every_parameter_with_its_default(harness):
     node = start_node(harness)
     declared = {name: node.get_parameter(name).value for name in all_specs()}
     assert flatten('', tree) == declared
+    assert load_params_file(path) == Settings()

@@ -43,6 +43,53 @@ def central_region(image: np.ndarray, fraction: float) -> np.ndarray:
     return image[margin_y:height - margin_y, margin_x:width - margin_x]
 
 
+class ItfMeter:
+    """
+    Accumulate the ITF of a stream frame by frame (see :func:`itf`).
+
+    A change of frame size starts a new pair, so a resolution change does not count as a pair.
+    """
+
+    def __init__(self, region: float = 1.0) -> None:
+        """
+        Start an empty measurement.
+
+        :param region: fraction of width and height, centred, that counts
+        """
+        self._region = region
+        self._previous: Optional[np.ndarray] = None
+        self._values: list = []
+
+    def add(self, frame: np.ndarray) -> None:
+        """
+        Add the next frame.
+
+        :param frame: uint8 grey, BGR or BGRA image (uint16 grey is scaled to 8 bits)
+        """
+        grey = _grey8(frame)
+        grey = central_region(grey, self._region)
+        if self._previous is not None and self._previous.shape == grey.shape:
+            value = psnr(self._previous, grey)
+            if np.isfinite(value):
+                self._values.append(value)
+        self._previous = grey
+
+    @property
+    def value(self) -> float:
+        """Return the mean PSNR so far, dB (NaN before the first counted pair)."""
+        return float(np.mean(self._values)) if self._values else float('nan')
+
+
+def _grey8(frame: np.ndarray) -> np.ndarray:
+    if frame.ndim == 3 and frame.shape[2] == 4:
+        frame = cv2.cvtColor(frame, cv2.COLOR_BGRA2GRAY)
+    elif frame.ndim == 3 and frame.shape[2] == 3:
+        frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    else:
+        frame = frame.reshape(frame.shape[:2])
+    return (frame >> 8).astype(np.uint8) if frame.dtype == np.uint16 else frame
+
+
 def itf(frames: Iterable[np.ndarray], region: float = 1.0) -> float:
     """
     Return the inter-frame transformation fidelity: mean PSNR of consecutive grey frames, dB.
@@ -53,16 +100,10 @@ def itf(frames: Iterable[np.ndarray], region: float = 1.0) -> float:
     :param region: fraction of width and height, centred, that counts
     :return: mean PSNR in dB (NaN for fewer than two frames)
     """
-    values, previous = [], None
+    meter = ItfMeter(region)
     for frame in frames:
-        grey = frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        grey = central_region(grey, region)
-        if previous is not None:
-            value = psnr(previous, grey)
-            if np.isfinite(value):
-                values.append(value)
-        previous = grey
-    return float(np.mean(values)) if values else float('nan')
+        meter.add(frame)
+    return meter.value
 
 
 def jitter(derived: Sequence[Motion], optimal: Sequence[Motion],
