@@ -1,22 +1,30 @@
 """
-The main job on an embedded default: stabilize a generated shaky drone-like sequence.
+The main job on an embedded default: a generated shaky drone flight, recorded and stabilized.
 
-Nothing is downloaded: the sequence, with freezes and a dropped-frame gap injected, is made on
-the spot with its ground truth, run through the core, and scored with the paper's metrics.
+Nothing is downloaded. A shaky drone-like sequence with two freeze bursts (ending in jumps) and
+a dropped-frame gap is made on the spot with its ground truth and written as a ROS 2 bag;
+``stabilize_bag`` stabilizes it exactly as it would a recorded flight, writing the output bag,
+the JSON report, the trajectory plot and an original | stabilized video into one folder; the
+summary table adds the scores only ground truth allows.
 """
 
 import argparse
 from collections import Counter
+from pathlib import Path
+import shutil
 import sys
-import time
-from typing import List, Optional, Sequence
+from typing import Any, Dict, List, Optional, Sequence
 
 import cv2
-import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
 
-from .core import metrics
-from .core import Motion, StabilizedFrame, Stabilizer, StabilizerConfig
+from .bag_tool import stabilize_bag, TYPESTORE
+from .core import metrics, Motion
 from .core.synthetic import Drop, FreezeBurst, ShakySequence
+from .offline import summary_lines, write_outputs
+
+TOPIC = '/camera/image_raw'
+DEFAULT_FOLDER = Path('stabilizer_demo_output')
 
 
 def demo_sequence(width: int = 640, height: int = 480, frames: int = 240,
@@ -26,7 +34,7 @@ def demo_sequence(width: int = 640, height: int = 480, frames: int = 240,
 
     :param width: frame width in pixels
     :param height: frame height in pixels
-    :param frames: number of frames
+    :param frames: number of frames (at least 40)
     :param seed: random seed
     :return: the sequence
     """
@@ -36,54 +44,59 @@ def demo_sequence(width: int = 640, height: int = 480, frames: int = 240,
                          drops=[Drop(3 * frames // 4, 4)])
 
 
-def run(sequence: ShakySequence, config: StabilizerConfig) -> List[StabilizedFrame]:
+def write_bag(sequence: ShakySequence, path: Path) -> None:
     """
-    Stabilize a sequence with the streaming API.
+    Record the sequence as a ROS 2 bag of ``sensor_msgs/msg/Image`` (bgr8) on :data:`TOPIC`.
 
     :param sequence: the frames and stamps
-    :param config: the stabilizer configuration
-    :return: one output per input frame, in order
+    :param path: the bag folder to create
     """
-    stabilizer = Stabilizer(config)
-    outputs = []
-    for image, stamp in sequence:
-        outputs.extend(stabilizer.push(image, stamp))
-    outputs.extend(stabilizer.flush())
-    return outputs
+    types = TYPESTORE.types
+    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection(TOPIC, 'sensor_msgs/msg/Image', typestore=TYPESTORE)
+        for image, stamp in sequence:
+            nanoseconds = round(stamp * 1e9)
+            sec, nanosec = divmod(nanoseconds, 1_000_000_000)
+            header = types['std_msgs/msg/Header'](
+                stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
+                frame_id='camera')
+            msg = types['sensor_msgs/msg/Image'](
+                header=header, height=image.shape[0], width=image.shape[1], encoding='bgr8',
+                is_bigendian=0, step=image.shape[1] * 3, data=image.reshape(-1))
+            writer.write(connection, nanoseconds,
+                         TYPESTORE.serialize_cdr(msg, 'sensor_msgs/msg/Image'))
 
 
-def summary(sequence: ShakySequence, outputs: Sequence[StabilizedFrame],
-            seconds_per_frame: float) -> List[str]:
+def truth_lines(sequence: ShakySequence, report: Dict[str, Any]) -> List[str]:
     """
-    Score a run against the sequence's truth.
+    Score a run against the sequence's ground truth.
 
     :param sequence: the generated sequence
-    :param outputs: the stabilizer's outputs for it
-    :param seconds_per_frame: median processing time per frame
-    :return: lines of the summary table
+    :param report: the ``stabilize_bag`` report for it
+    :return: lines of the table
     """
-    flagged = Counter(frame.freeze.reason for frame in outputs if frame.freeze.frozen)
+    frames = report['per_frame']
+    flagged = Counter(frame['reason'] for frame in frames if frame['frozen'])
     injected = Counter(sequence.expected_freezes.values())
-    kept = [frame.index for frame in outputs if not frame.freeze.frozen and frame.index > 0]
+    kept = [frame['index'] for frame in frames if not frame['frozen'] and frame['index'] > 0]
     truth = sequence.true_inter_frame
-    stabilized_path = [sequence.true_path[f.index].then(f.correction) for f in outputs]
+    stabilized_path = [sequence.true_path[f['index']].then(Motion(**f['correction']))
+                       for f in frames]
     attenuation = (metrics.jitter(stabilized_path, sequence.intended_path, kept)
                    / metrics.jitter(sequence.true_path, sequence.intended_path, kept))
-    errors = {name: metrics.rmse([getattr(outputs[i].inter_frame, name) for i in kept],
+    errors = {name: metrics.rmse([frames[i]['inter_frame'][name] for i in kept],
                                  [getattr(truth[i], name) for i in kept])
               for name in ('tx', 'ty', 'theta', 'scale')}
-    itf_before = metrics.itf(sequence.frame(i) for i in range(len(sequence)))
-    itf_after = metrics.itf(frame.image for frame in outputs)
+    matched = {f['index']: f['reason'] for f in frames if f['frozen']} == \
+        sequence.expected_freezes
     return [
-        f'frames in / out             {len(sequence)} / {len(outputs)}',
-        f'frozen frames (reason)      {_counts(flagged)}',
-        f'injected freezes            {_counts(injected)}',
-        f'ITF before / after          {itf_before:.2f} dB / {itf_after:.2f} dB',
-        f'jitter attenuation          {attenuation:.3f} (the paper reaches < 0.1)',
-        'inter-frame RMSE vs truth   tx {tx:.3f} px, ty {ty:.3f} px, theta {theta:.5f} rad, '
+        f'injected freezes       {_counts(injected)}',
+        f'flagged freezes        {_counts(flagged)} '
+        f'({"all and only the injected ones" if matched else "NOT the injected ones"})',
+        f'jitter attenuation     {attenuation:.3f} against the true intended path '
+        '(the paper reaches < 0.1)',
+        'inter-frame RMSE       tx {tx:.3f} px, ty {ty:.3f} px, theta {theta:.5f} rad, '
         'scale {scale:.5f}'.format(**errors),
-        f'core time                   {seconds_per_frame * 1e3:.2f} ms/frame median '
-        f'({1.0 / seconds_per_frame:.0f} fps, one OpenCV thread)',
     ]
 
 
@@ -102,23 +115,28 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--frames', type=int, default=240, help='sequence length (>= 40)')
     parser.add_argument('--size', default='640x480', help='WIDTHxHEIGHT')
     parser.add_argument('--seed', type=int, default=7, help='random seed of the sequence')
+    parser.add_argument('--out', type=Path, default=DEFAULT_FOLDER,
+                        help='folder for the bags, report, plot and video (replaced)')
     args = parser.parse_args(argv)
     if args.frames < 40:
         parser.error('--frames must be at least 40, to hold the injected freezes')
     width, height = (int(v) for v in args.size.lower().split('x'))
     cv2.setNumThreads(1)
     sequence = demo_sequence(width, height, args.frames, args.seed)
-    config = StabilizerConfig()
-    stabilizer, times, outputs = Stabilizer(config), [], []
-    for image, stamp in sequence:
-        start = time.perf_counter()
-        outputs.extend(stabilizer.push(image, stamp))
-        times.append(time.perf_counter() - start)
-    outputs.extend(stabilizer.flush())
-    print(f'stabilizer_ros demo: generated {width}x{height} shaky drone-like sequence, '
-          f'{len(sequence)} frames at {sequence.fps:g} fps, seed {args.seed}')
-    for line in summary(sequence, outputs, float(np.median(times))):
+    if args.out.exists():
+        shutil.rmtree(args.out)
+    args.out.mkdir(parents=True)
+    write_bag(sequence, args.out / 'flight_bag')
+    report = stabilize_bag(args.out / 'flight_bag', args.out / 'stabilized_bag', TOPIC,
+                           video=args.out / 'side_by_side.mp4')
+    write_outputs(report, args.out / 'report.json', args.out / 'trajectory.png')
+    print(f'stabilizer_ros demo: generated {width}x{height} shaky drone-like flight, '
+          f'{len(sequence)} frames at {sequence.fps:g} fps, seed {args.seed}, recorded as '
+          f'{args.out / "flight_bag"} and stabilized with stabilize_bag')
+    for line in summary_lines(report) + truth_lines(sequence, report):
         print('  ' + line)
+    print(f'  written to {args.out}/: stabilized_bag/, report.json, trajectory.png, '
+          'side_by_side.mp4')
     return 0
 
 

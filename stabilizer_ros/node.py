@@ -16,7 +16,7 @@ import time
 from typing import Any, Deque, Dict, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import TransformStamped
+from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -29,14 +29,27 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import CompressedImage, Image
 
 from . import conversions
-from .core import image_center, Motion, StabilizedFrame, Stabilizer
+from .core import StabilizedFrame, Stabilizer
 from .core.estimation import make_estimator
+from .messages import frame_messages, MessageClasses, MOTION_TOPICS
 from .parameters import descriptor
 from .settings import all_specs, NODE_NAME, Settings
 
 _LOG_INTERVAL = 5.0  # seconds between repeats of one kind of warning
 _ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last frames
 _TIMING_SAMPLES = 300
+
+
+def _image_data(data: np.ndarray) -> array.array:
+    buffer = array.array('B')
+    buffer.frombytes(data)
+    return buffer
+
+
+RCLPY_CLASSES = MessageClasses(
+    image=Image, transform_stamped=TransformStamped, transform=Transform, vector3=Vector3,
+    quaternion=Quaternion, diagnostic_array=DiagnosticArray,
+    diagnostic_status=DiagnosticStatus, key_value=KeyValue, image_data=_image_data)
 REASON_INTERNAL_ERROR = 'internal_error'
 
 
@@ -123,7 +136,7 @@ class StabilizerNode(Node):
         self._motion_pubs = {
             name: self.create_publisher(TransformStamped, '~/' + name, qos,
                                         qos_overriding_options=overrides)
-            for name in ('motion_intention', 'motion_measured', 'correction')}
+            for name in MOTION_TOPICS}
         self._freeze_pub = self.create_publisher(DiagnosticArray, '~/freeze', qos,
                                                  qos_overriding_options=overrides)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -250,36 +263,17 @@ class StabilizerNode(Node):
     def _publish_frames(self, frames: List[StabilizedFrame]) -> None:
         for frame in frames:
             header, encoding = self._held.pop(frame.index)
-            self._publish_image(frame, header, encoding)
-            height, width = frame.image.shape[:2]
-            warp = Motion.from_matrix(frame.warp, image_center(width, height))
-            for name, motion in (('motion_intention', frame.intention),
-                                 ('motion_measured', frame.path), ('correction', warp)):
-                self._motion_pubs[name].publish(_transform(header, name, motion))
-            self._publish_freeze(frame, header)
-
-    def _publish_image(self, frame: StabilizedFrame, header: Any, encoding: str) -> None:
-        height, width, step, data = conversions.array_to_image_fields(frame.image, encoding)
-        msg = Image(header=header, height=height, width=width, encoding=encoding,
-                    is_bigendian=0, step=step)
-        buffer = array.array('B')
-        buffer.frombytes(data)
-        msg.data = buffer
-        self._image_pub.publish(msg)
-
-    def _publish_freeze(self, frame: StabilizedFrame, header: Any) -> None:
-        self._frozen_run = self._frozen_run + 1 if frame.freeze.frozen else 0
-        with self._stats.lock:
-            self._stats.frames_out += 1
-            self._stats.frozen += int(frame.freeze.frozen)
-            total = self._stats.frozen
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if frame.freeze.frozen else DiagnosticStatus.OK,
-            name=f'{self.get_name()}: freeze', hardware_id=header.frame_id,
-            message=frame.freeze.reason if frame.freeze.frozen else 'kept',
-            values=[KeyValue(key=k, value=v) for k, v in
-                    conversions.freeze_values(frame, self._frozen_run, total)])
-        self._freeze_pub.publish(DiagnosticArray(header=header, status=[status]))
+            self._frozen_run = self._frozen_run + 1 if frame.freeze.frozen else 0
+            with self._stats.lock:
+                self._stats.frames_out += 1
+                self._stats.frozen += int(frame.freeze.frozen)
+                total = self._stats.frozen
+            messages = frame_messages(frame, header, encoding, RCLPY_CLASSES, self.get_name(),
+                                      self._frozen_run, total)
+            self._image_pub.publish(messages['image_stabilized'])
+            for topic in MOTION_TOPICS:
+                self._motion_pubs[topic].publish(messages[topic])
+            self._freeze_pub.publish(messages['freeze'])
 
     def _publish_diagnostics(self) -> None:
         stats = self._stats
@@ -330,15 +324,6 @@ class StabilizerNode(Node):
                  for publisher in [self._image_pub, self._freeze_pub,
                                    *self._motion_pubs.values()]]
         return all(acked)
-
-
-def _transform(header: Any, name: str, motion: Motion) -> TransformStamped:
-    msg = TransformStamped(header=header, child_frame_id=f'{header.frame_id}/{name}')
-    (msg.transform.translation.x, msg.transform.translation.y,
-     msg.transform.translation.z), rotation = conversions.motion_fields(motion)
-    (msg.transform.rotation.x, msg.transform.rotation.y, msg.transform.rotation.z,
-     msg.transform.rotation.w) = rotation
-    return msg
 
 
 def main(args: Optional[List[str]] = None) -> int:

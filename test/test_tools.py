@@ -15,15 +15,19 @@ def restore_opencv_threads():
     cv2.setNumThreads(threads)
 
 
-def test_demo_runs_and_prints_the_summary(capsys):
-    """The demo exits with 0 and prints its ITF, jitter and freeze lines."""
-    assert demo.main(['--frames', '60', '--size', '320x240']) == 0
+def test_demo_runs_and_prints_the_summary(capsys, tmp_path):
+    """The demo exits with 0, prints its table and writes its bags, report, plot and video."""
+    out_folder = tmp_path / 'demo'
+    assert demo.main(['--frames', '60', '--size', '320x240', '--out', str(out_folder)]) == 0
     out = capsys.readouterr().out
     assert '320x240' in out and '60 frames' in out
-    assert 'ITF' in out
+    assert 'ITF before / after' in out
     assert 'jitter attenuation' in out
-    assert 'frames in / out             60 / 60' in out
-    assert 'frozen frames (reason)' in out
+    assert 'frames stabilized      60' in out
+    assert 'all and only the injected ones' in out
+    for name in ('flight_bag', 'stabilized_bag', 'report.json', 'trajectory.png',
+                 'side_by_side.mp4'):
+        assert (out_folder / name).exists()
 
 
 def test_benchmark_runs_and_prints_a_table(capsys):

@@ -1,0 +1,290 @@
+"""
+``stabilize_bag``: stabilize the image topic of a recorded bag, as the node would have live.
+
+Reads ROS 2 bags (sqlite3 or mcap) and ROS 1 ``.bag`` files (converted first with rosbags'
+own converter), writes a ROS 2 bag holding every input topic unchanged plus the node's output
+topics next to the image topic, stamped with the source frames' headers and bag times.
+"""
+
+import argparse
+from collections import Counter
+from pathlib import Path
+import shutil
+import sys
+import tempfile
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import numpy as np
+from rosbags.convert import convert
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import get_typestore, Stores
+
+from . import conversions
+from .messages import frame_messages, MessageClasses, MOTION_TOPICS
+from .offline import (Emitted, OfflineRun, Progress, SideBySide, summary_lines, ToolError,
+                      write_outputs)
+from .settings import load_params_file, NODE_NAME, Settings
+
+IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+_T = TYPESTORE.types
+ROSBAGS_CLASSES = MessageClasses(
+    image=_T['sensor_msgs/msg/Image'], transform_stamped=_T['geometry_msgs/msg/TransformStamped'],
+    transform=_T['geometry_msgs/msg/Transform'], vector3=_T['geometry_msgs/msg/Vector3'],
+    quaternion=_T['geometry_msgs/msg/Quaternion'],
+    diagnostic_array=_T['diagnostic_msgs/msg/DiagnosticArray'],
+    diagnostic_status=_T['diagnostic_msgs/msg/DiagnosticStatus'],
+    key_value=_T['diagnostic_msgs/msg/KeyValue'], image_data=np.array)
+OUTPUT_TYPES = {'image_stabilized': 'sensor_msgs/msg/Image',
+                **dict.fromkeys(MOTION_TOPICS, 'geometry_msgs/msg/TransformStamped'),
+                'freeze': 'diagnostic_msgs/msg/DiagnosticArray'}
+REASON_CORRUPT = 'corrupt_message'
+
+
+def output_topics(image_topic: str) -> Dict[str, str]:
+    """
+    Name the output topics next to the image topic's namespace, as the node's would be.
+
+    :param image_topic: e.g. ``/camera/image_raw`` (or ``/camera/image_raw/compressed``)
+    :return: e.g. ``{'image_stabilized': '/camera/image_stabilized',
+        'freeze': '/camera/stabilizer/freeze', ...}``
+    """
+    base = image_topic[:-len('/compressed')] if image_topic.endswith('/compressed') \
+        else image_topic
+    namespace = base.rsplit('/', 1)[0]
+    return {key: f'{namespace}/image_stabilized' if key == 'image_stabilized'
+            else f'{namespace}/{NODE_NAME}/{key}' for key in OUTPUT_TYPES}
+
+
+def pick_topic(connections: Sequence[Any], topic: Optional[str]) -> Tuple[str, str]:
+    """
+    Choose the image topic: the one asked for, or the only one there is.
+
+    :param connections: the bag's connections
+    :param topic: the topic asked for, or None
+    :return: ``(topic, msgtype)``
+    :raises ToolError: when the choice is missing, ambiguous or not an image topic
+    """
+    images = sorted({(c.topic, c.msgtype) for c in connections if c.msgtype in IMAGE_TYPES})
+    found = ', '.join(f'{name} ({kind.rsplit("/", 1)[-1]})' for name, kind in images) or 'none'
+    if topic is None:
+        if len(images) != 1:
+            raise ToolError(f'the bag has {len(images)} image topics ({found}); choose one '
+                            'with --topic')
+        return images[0]
+    types = {c.msgtype for c in connections if c.topic == topic}
+    if not types:
+        raise ToolError(f'topic {topic} is not in the bag; its image topics: {found}')
+    if not types <= set(IMAGE_TYPES):
+        raise ToolError(f'topic {topic} is {", ".join(sorted(types))}, not sensor_msgs Image '
+                        f'or CompressedImage; image topics: {found}')
+    return topic, types.pop()
+
+
+class BagStabilizer:
+    """Copy a ROS 2 bag to a new one, adding the stabilizer's topics for one image topic."""
+
+    def __init__(self, reader: Reader, writer: Writer, topic: str, msgtype: str,
+                 settings: Settings, video: Optional[SideBySide]) -> None:
+        """
+        Register the output connections.
+
+        :param reader: the open input bag
+        :param writer: the open output bag
+        :param topic: the image topic
+        :param msgtype: its message type
+        :param settings: the stabilizer settings
+        :param video: side-by-side writer, or None
+        """
+        self._reader, self._writer = reader, writer
+        self._topic, self._msgtype = topic, msgtype
+        self._video = video
+        self.run = OfflineRun(settings.core, keep_originals=video is not None)
+        self.rejected: Counter = Counter()
+        self._held: Dict[int, Tuple[Any, int, str]] = {}
+        self._copies = {}
+        for connection in reader.connections:
+            if connection.topic not in self._copies:
+                self._copies[connection.topic] = _copy_connection(writer, connection)
+        taken = set(self._copies) & set(output_topics(topic).values())
+        if taken:
+            raise ToolError(f'the bag already has {", ".join(sorted(taken))}')
+        self._outputs = {key: writer.add_connection(name, OUTPUT_TYPES[key], typestore=TYPESTORE)
+                         for key, name in output_topics(topic).items()}
+
+    def process(self, progress: Progress) -> None:
+        """
+        Copy every message in time order and stabilize the image topic on the way.
+
+        :param progress: the progress bar
+        """
+        done = 0
+        for connection, timestamp, raw in self._reader.messages():
+            self._writer.write(self._copies[connection.topic], timestamp, raw)
+            if connection.topic == self._topic:
+                self._stabilize(raw, timestamp)
+                done += 1
+                progress.update(done)
+
+    def finish(self) -> None:
+        """Flush the frames still held and write them."""
+        self._write(self.run.flush())
+
+    def _stabilize(self, raw: bytes, timestamp: int) -> None:
+        try:
+            msg = TYPESTORE.deserialize_cdr(raw, self._msgtype)
+        except Exception as error:  # noqa: B902, any decoding failure means a corrupt message
+            self._reject(REASON_CORRUPT, f'cannot deserialize: {error}')
+            return
+        try:
+            if self._msgtype.endswith('CompressedImage'):
+                image = conversions.compressed_to_array(msg)
+                encoding = conversions.encoding_of_decoded(image)
+            else:
+                image, encoding = conversions.image_to_array(msg), msg.encoding
+            index = self.run.stabilizer.frames_in
+            self._held[index] = (msg.header, timestamp, encoding)
+            try:
+                emitted = self.run.push(image, conversions.stamp_seconds(msg.header.stamp))
+            except ValueError as error:
+                del self._held[index]
+                raise conversions.BadImage(conversions.REASON_REJECTED_BY_CORE,
+                                           str(error)) from error
+        except conversions.BadImage as error:
+            self._reject(error.reason, str(error))
+            return
+        self._write(emitted)
+
+    def _reject(self, reason: str, detail: str) -> None:
+        if not self.rejected[reason]:
+            print(f'warning: skipped a frame on {self._topic} ({reason}): {detail}; further '
+                  'ones are counted in the summary', file=sys.stderr)
+        self.rejected[reason] += 1
+
+    def _write(self, emitted: List[Emitted]) -> None:
+        for item in emitted:
+            header, timestamp, encoding = self._held.pop(item.frame.index)
+            messages = frame_messages(item.frame, header, encoding, ROSBAGS_CLASSES, NODE_NAME,
+                                      item.frozen_run, item.frozen_total)
+            for key, msg in messages.items():
+                self._writer.write(self._outputs[key], timestamp,
+                                   TYPESTORE.serialize_cdr(msg, OUTPUT_TYPES[key]))
+            if self._video is not None:
+                self._video.write(self.run.originals.pop(item.frame.index), item.frame.image)
+
+
+def _copy_connection(writer: Writer, connection: Any) -> Any:
+    ext = connection.ext
+    if connection.msgdef and connection.msgdef.data and connection.digest:
+        return writer.add_connection(
+            connection.topic, connection.msgtype, msgdef=connection.msgdef.data,
+            rihs01=connection.digest, serialization_format=ext.serialization_format,
+            offered_qos_profiles=ext.offered_qos_profiles)
+    return writer.add_connection(connection.topic, connection.msgtype, typestore=TYPESTORE,
+                                 serialization_format=ext.serialization_format,
+                                 offered_qos_profiles=ext.offered_qos_profiles)
+
+
+def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
+                  settings: Optional[Settings] = None, storage: str = 'sqlite3',
+                  video: Optional[Path] = None, overwrite: bool = False,
+                  progress_stream: Any = sys.stderr) -> Dict[str, Any]:
+    """
+    Stabilize one image topic of a bag into a new ROS 2 bag.
+
+    :param source: ROS 2 bag folder or ROS 1 ``.bag`` file
+    :param destination: the ROS 2 bag folder to create
+    :param topic: the image topic (the only image topic when None)
+    :param settings: stabilizer settings (defaults when None)
+    :param storage: ``sqlite3`` or ``mcap``
+    :param video: side-by-side video to write, or None
+    :param overwrite: replace an existing destination
+    :param progress_stream: where the progress bar goes (shown only on a terminal)
+    :return: the report (see :meth:`stabilizer_ros.offline.OfflineRun.report`)
+    :raises ToolError: on a missing input, an existing output or a bad topic choice
+    """
+    if not source.exists():
+        raise ToolError(f'{source} does not exist')
+    if destination.exists() and not overwrite:
+        raise ToolError(f'{destination} exists; pass --overwrite to replace it')
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = _as_ros2(source, Path(scratch))
+        with Reader(folder) as reader:
+            chosen, msgtype = pick_topic(reader.connections, topic)
+            if destination.is_dir():
+                shutil.rmtree(destination)
+            elif destination.exists():
+                destination.unlink()
+            plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+            total = sum(c.msgcount for c in reader.connections if c.topic == chosen)
+            fps = (total - 1) / (reader.duration * 1e-9) if reader.duration > 0 else 30.0
+            side = SideBySide(video, fps) if video is not None else None
+            progress = Progress(total, progress_stream)
+            writer = Writer(destination, version=9, storage_plugin=plugin)
+            writer.open()
+            interrupted = False
+            try:
+                job = BagStabilizer(reader, writer, chosen, msgtype,
+                                    settings or Settings(), side)
+                try:
+                    job.process(progress)
+                except KeyboardInterrupt:
+                    interrupted = True
+                job.finish()
+            except KeyboardInterrupt:
+                raise ToolError('interrupted before any frame was processed') from None
+            finally:
+                writer.close()
+                progress.close()
+                if side is not None:
+                    side.close()
+    report = job.run.report(job.rejected, interrupted)
+    report.update(topic=chosen, output_topics=output_topics(chosen))
+    return report
+
+
+def _as_ros2(source: Path, scratch: Path) -> Path:
+    """Return a ROS 2 bag folder for the source, converting a ROS 1 bag into scratch."""
+    if source.suffix != '.bag':
+        return source
+    converted = scratch / 'converted'
+    convert(srcs=[source], dst=converted, dst_storage='sqlite3', dst_version=9, compress=None,
+            compress_mode='file', default_typestore=None, typestore=TYPESTORE,
+            exclude_topics=[], include_topics=[], exclude_msgtypes=[], include_msgtypes=[])
+    return converted
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """
+    Run ``stabilize_bag``.
+
+    :param argv: command-line arguments (``sys.argv[1:]`` by default)
+    :return: 0 when done, 1 on bad input, 130 when interrupted
+    """
+    parser = argparse.ArgumentParser(prog='stabilize_bag', description=__doc__.strip()
+                                     .splitlines()[0])
+    parser.add_argument('input', type=Path, help='ROS 2 bag folder or ROS 1 .bag file')
+    parser.add_argument('output', type=Path, help='ROS 2 bag folder to write')
+    parser.add_argument('--topic', help='image topic (default: the only one)')
+    parser.add_argument('--params-file', type=Path, help="the node's parameters YAML")
+    parser.add_argument('--storage', choices=('sqlite3', 'mcap'), default='sqlite3')
+    parser.add_argument('--report', type=Path, help='write the JSON report here')
+    parser.add_argument('--plot', type=Path, help='write the trajectory PNG here')
+    parser.add_argument('--video', type=Path, help='write original | stabilized video here')
+    parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
+    args = parser.parse_args(argv)
+    try:
+        settings = load_params_file(args.params_file) if args.params_file else Settings()
+        report = stabilize_bag(args.input, args.output, args.topic, settings, args.storage,
+                               args.video, args.overwrite)
+    except (ToolError, ValueError) as error:
+        print(f'stabilize_bag: error: {error}', file=sys.stderr)
+        return 1
+    write_outputs(report, args.report, args.plot)
+    print(f'stabilize_bag: {args.input} {report["topic"]} -> {args.output}')
+    print('\n'.join('  ' + line for line in summary_lines(report)))
+    return 130 if report['interrupted'] else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""
+The messages published for one stabilized frame, built the same way for rclpy and rosbags.
+
+The node fills rclpy message classes and ``stabilize_bag`` fills rosbags' classes; both take
+keyword constructors with the same field names, so one function builds both and the live and
+offline outputs mean the same thing field for field.
+"""
+
+from dataclasses import dataclass
+from typing import Any, Callable, Dict
+
+import numpy as np
+
+from . import conversions
+from .core import image_center, Motion, StabilizedFrame
+
+MOTION_TOPICS = ('motion_intention', 'motion_measured', 'correction')
+
+
+@dataclass(frozen=True)
+class MessageClasses:
+    """The message classes of one library, and how it wants an image's bytes."""
+
+    image: Any
+    transform_stamped: Any
+    transform: Any
+    vector3: Any
+    quaternion: Any
+    diagnostic_array: Any
+    diagnostic_status: Any
+    key_value: Any
+    image_data: Callable[[np.ndarray], Any]
+
+
+def frame_messages(frame: StabilizedFrame, header: Any, encoding: str,
+                   classes: MessageClasses, name: str, frozen_run: int,
+                   frozen_total: int) -> Dict[str, Any]:
+    """
+    Build every output message of one frame, stamped with its source header.
+
+    :param frame: the core's output frame
+    :param header: the source message's header (copied unchanged)
+    :param encoding: the output encoding (that of the source image)
+    :param classes: the message classes to fill
+    :param name: the freeze status name prefix (the node's name)
+    :param frozen_run: length of the frozen run this frame ends (0 when kept)
+    :param frozen_total: frames frozen so far, this one included
+    :return: messages keyed ``image_stabilized``, the :data:`MOTION_TOPICS` and ``freeze``
+    """
+    height, width, step, data = conversions.array_to_image_fields(frame.image, encoding)
+    messages = {'image_stabilized': classes.image(
+        header=header, height=height, width=width, encoding=encoding, is_bigendian=0,
+        step=step, data=classes.image_data(data))}
+    warp = Motion.from_matrix(frame.warp, image_center(width, height))
+    for topic, motion in zip(MOTION_TOPICS, (frame.intention, frame.path, warp)):
+        messages[topic] = _transform(header, topic, motion, classes)
+    status_class = classes.diagnostic_status
+    status = status_class(
+        level=status_class.WARN if frame.freeze.frozen else status_class.OK,
+        name=f'{name}: freeze', message=frame.freeze.reason if frame.freeze.frozen else 'kept',
+        hardware_id=header.frame_id,
+        values=[classes.key_value(key=key, value=value) for key, value in
+                conversions.freeze_values(frame, frozen_run, frozen_total)])
+    messages['freeze'] = classes.diagnostic_array(header=header, status=[status])
+    return messages
+
+
+def _transform(header: Any, topic: str, motion: Motion, classes: MessageClasses) -> Any:
+    (x, y, z), (qx, qy, qz, qw) = conversions.motion_fields(motion)
+    transform = classes.transform(translation=classes.vector3(x=x, y=y, z=z),
+                                  rotation=classes.quaternion(x=qx, y=qy, z=qz, w=qw))
+    return classes.transform_stamped(header=header, child_frame_id=f'{header.frame_id}/{topic}',
+                                     transform=transform)

@@ -1,0 +1,337 @@
+"""
+What the offline tools share: a scored run of the core, its report, plot, video and progress.
+
+``stabilize_bag`` and ``stabilize_video`` feed frames to :class:`OfflineRun`, which wraps the
+same :class:`stabilizer_ros.core.Stabilizer` the node uses and keeps the figures of the report.
+"""
+
+from collections import Counter
+from dataclasses import dataclass
+import json
+import math
+from pathlib import Path
+import sys
+import time
+from typing import Any, Dict, List, Optional, TextIO
+
+import cv2
+import numpy as np
+
+from .core import metrics, Motion, StabilizedFrame, Stabilizer, StabilizerConfig
+
+VIDEO_CODECS = {'.mkv': 'FFV1', '.avi': 'FFV1', '.mp4': 'mp4v', '.mov': 'mp4v'}
+_PARAMETERS = ('scale', 'theta', 'tx', 'ty')
+
+
+class ToolError(Exception):
+    """A problem with the user's input or options, reported without a traceback."""
+
+
+@dataclass(frozen=True)
+class Emitted:
+    """One output frame with the freeze counts its diagnostic carries."""
+
+    frame: StabilizedFrame
+    frozen_run: int
+    frozen_total: int
+
+
+class OfflineRun:
+    """Stabilize a stream with the core and keep what the report needs."""
+
+    def __init__(self, config: StabilizerConfig, keep_originals: bool = False) -> None:
+        """
+        Start a run.
+
+        :param config: the core configuration
+        :param keep_originals: hold each input until its output exists (for side by side)
+        """
+        self.stabilizer = Stabilizer(config)
+        self.itf_before = metrics.ItfMeter()
+        self.itf_after = metrics.ItfMeter()
+        self.per_frame: List[Dict[str, Any]] = []
+        self.seconds: List[float] = []
+        self.originals: Dict[int, np.ndarray] = {}
+        self._keep_originals = keep_originals
+        self._frozen_run = 0
+        self._frozen_total = 0
+        self._frames = []
+
+    def push(self, image: np.ndarray, stamp: float) -> List[Emitted]:
+        """
+        Stabilize one frame.
+
+        :param image: the frame, as the core accepts it
+        :param stamp: its stamp in seconds
+        :return: the frames completed by it
+        :raises ValueError: when the core cannot use the frame (nothing changes)
+        """
+        index = self.stabilizer.frames_in
+        start = time.perf_counter()
+        frames = self.stabilizer.push(image, stamp)
+        self.seconds.append(time.perf_counter() - start)
+        self.itf_before.add(image)
+        if self._keep_originals:
+            self.originals[index] = image
+        return self._record(frames)
+
+    def flush(self) -> List[Emitted]:
+        """
+        End the stream.
+
+        :return: the frames still held
+        """
+        return self._record(self.stabilizer.flush())
+
+    def _record(self, frames: List[StabilizedFrame]) -> List[Emitted]:
+        emitted = []
+        for frame in frames:
+            self._frozen_run = self._frozen_run + 1 if frame.freeze.frozen else 0
+            self._frozen_total += int(frame.freeze.frozen)
+            self.itf_after.add(frame.image)
+            self._frames.append((frame.index, frame.freeze.frozen, frame.path, frame.intention,
+                                 frame.path.then(frame.correction)))
+            self.per_frame.append(_frame_record(frame))
+            emitted.append(Emitted(frame, self._frozen_run, self._frozen_total))
+        return emitted
+
+    def report(self, rejected: Counter, interrupted: bool = False) -> Dict[str, Any]:
+        """
+        Return the run's figures under the report's stable keys.
+
+        :param rejected: input frames skipped, by reason
+        :param interrupted: whether the run was stopped early
+        :return: the report as JSON-ready values
+        """
+        frozen = [{'index': r['index'], 'stamp': r['stamp'], 'reason': r['reason']}
+                  for r in self.per_frame if r['frozen']]
+        median = float(np.median(self.seconds)) if self.seconds else math.nan
+        return {
+            'frames': len(self.per_frame),
+            'itf_before': _number(self.itf_before.value),
+            'itf_after': _number(self.itf_after.value),
+            'jitter_attenuation': _number(self._jitter_attenuation()),
+            'fps': _number(1.0 / median if median > 0 else math.nan),
+            'frozen': frozen,
+            'frozen_by_reason': dict(Counter(item['reason'] for item in frozen)),
+            'rejected': dict(rejected),
+            'segment_breaks': dict(self.stabilizer.segment_breaks),
+            'interrupted': interrupted,
+            'per_frame': self.per_frame,
+        }
+
+    def _jitter_attenuation(self) -> float:
+        """
+        Jitter of the stabilized path over that of the measured one, both against the intention.
+
+        Without ground truth the intention is the optimal path: the stabilized path equals it
+        where no clamp applied, so the figure shows how much jitter the borders let through.
+        """
+        kept = [position for position, item in enumerate(self._frames) if not item[1]]
+        if len(kept) < 3:
+            return math.nan
+        paths = [item[2] for item in self._frames]
+        intentions = [item[3] for item in self._frames]
+        stabilized = [item[4] for item in self._frames]
+        before = metrics.jitter(paths, intentions, kept)
+        return metrics.jitter(stabilized, intentions, kept) / before if before > 0 else math.nan
+
+
+def _frame_record(frame: StabilizedFrame) -> Dict[str, Any]:
+    def values(motion: Motion) -> Dict[str, float]:
+        return {name: float(getattr(motion, name)) for name in _PARAMETERS}
+
+    return {'index': frame.index, 'stamp': frame.stamp, 'frozen': frame.freeze.frozen,
+            'reason': frame.freeze.reason, 'inliers': frame.estimate.inliers,
+            'inter_frame': values(frame.inter_frame), 'measured': values(frame.path),
+            'intention': values(frame.intention), 'correction': values(frame.correction)}
+
+
+def _number(value: float) -> Optional[float]:
+    return None if value is None or not math.isfinite(value) else round(float(value), 6)
+
+
+def summary_lines(report: Dict[str, Any]) -> List[str]:
+    """
+    Format the summary table printed at the end of a run.
+
+    :param report: output of :meth:`OfflineRun.report`
+    :return: the table's lines
+    """
+    def show(value: Optional[float], unit: str = '') -> str:
+        return 'n/a' if value is None else f'{value:.2f}{unit}'
+
+    reasons = ', '.join(f'{k} {v}' for k, v in sorted(report['frozen_by_reason'].items()))
+    rejected = ', '.join(f'{k} {v}' for k, v in sorted(report['rejected'].items()))
+    return [
+        f'frames stabilized      {report["frames"]}' +
+        (' (interrupted)' if report['interrupted'] else ''),
+        f'frozen frames          {len(report["frozen"])}' + (f' ({reasons})' if reasons else ''),
+        f'rejected input         {sum(report["rejected"].values())}' +
+        (f' ({rejected})' if rejected else ''),
+        f'ITF before / after     {show(report["itf_before"], " dB")} / '
+        f'{show(report["itf_after"], " dB")}',
+        f'jitter attenuation     {show(report["jitter_attenuation"])} (stabilized / measured '
+        'path, both against the intention)',
+        f'processing             {show(report["fps"])} frames/s (core, median)',
+    ]
+
+
+def write_outputs(report: Dict[str, Any], report_path: Optional[Path],
+                  plot_path: Optional[Path]) -> None:
+    """
+    Write the JSON report and the plot when asked for.
+
+    :param report: the run's report
+    :param report_path: JSON destination or None
+    :param plot_path: PNG destination or None
+    """
+    if report_path is not None:
+        report_path.write_text(json.dumps(report, indent=1))
+    if plot_path is not None:
+        write_plot(report, plot_path)
+
+
+def write_plot(report: Dict[str, Any], path: Path) -> None:
+    """
+    Plot each parameter's measured path against the motion intention, frozen frames marked.
+
+    :param report: output of :meth:`OfflineRun.report`
+    :param path: the PNG to write
+    """
+    import matplotlib
+    matplotlib.use('Agg')
+    from matplotlib import pyplot
+
+    frames = report['per_frame']
+    index = [r['index'] for r in frames]
+    figure, axes = pyplot.subplots(4, 1, figsize=(10, 9), sharex=True)
+    units = {'scale': '', 'theta': ' (rad)', 'tx': ' (px)', 'ty': ' (px)'}
+    for axis, name in zip(axes, _PARAMETERS):
+        axis.plot(index, [r['measured'][name] for r in frames], label='measured path', lw=1)
+        axis.plot(index, [r['intention'][name] for r in frames], label='motion intention',
+                  lw=1.5)
+        frozen = [r for r in frames if r['frozen']]
+        axis.scatter([r['index'] for r in frozen], [r['measured'][name] for r in frozen],
+                     color='red', s=12, zorder=3, label='frozen frame')
+        axis.set_ylabel(name + units[name])
+        axis.grid(alpha=0.3)
+    axes[0].legend(loc='best', fontsize=8)
+    axes[-1].set_xlabel('frame')
+    figure.suptitle('Cumulative motion: measured path and motion intention')
+    figure.tight_layout()
+    figure.savefig(path, dpi=90)
+    pyplot.close(figure)
+
+
+def open_video_writer(path: Path, fps: float, size: tuple) -> cv2.VideoWriter:
+    """
+    Open a colour video writer with the codec the extension calls for.
+
+    ``.mkv`` and ``.avi`` get FFV1 (lossless), ``.mp4``/``.mov`` MPEG-4 part 2.
+
+    :param path: output file
+    :param fps: frame rate
+    :param size: ``(width, height)``
+    :return: the opened writer
+    :raises ToolError: for an unknown extension or when OpenCV cannot open it
+    """
+    codec = VIDEO_CODECS.get(path.suffix.lower())
+    if codec is None:
+        raise ToolError(f'{path}: unknown video extension; use one of '
+                        f'{", ".join(sorted(VIDEO_CODECS))}')
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), fps, size)
+    if not writer.isOpened():
+        raise ToolError(f'{path}: OpenCV cannot write {codec} video here')
+    return writer
+
+
+def to_bgr8(image: np.ndarray) -> np.ndarray:
+    """
+    Return a BGR uint8 copy of any image the core accepts, for video files.
+
+    :param image: grey (8 or 16 bits), BGR or BGRA
+    :return: HxWx3 uint8
+    """
+    if image.dtype == np.uint16:
+        image = (image >> 8).astype(np.uint8)
+    if image.ndim == 2 or image.shape[2] == 1:
+        return cv2.cvtColor(image.reshape(image.shape[:2]), cv2.COLOR_GRAY2BGR)
+    return cv2.cvtColor(image, cv2.COLOR_BGRA2BGR) if image.shape[2] == 4 else image
+
+
+class SideBySide:
+    """Write original | stabilized frames into one video, opened at the first frame."""
+
+    def __init__(self, path: Path, fps: float) -> None:
+        """
+        Prepare the writer.
+
+        :param path: output video
+        :param fps: frame rate
+        """
+        self._path, self._fps = path, fps
+        self._writer: Optional[cv2.VideoWriter] = None
+        self._size: Optional[tuple] = None
+
+    def write(self, original: np.ndarray, stabilized: np.ndarray) -> None:
+        """
+        Add one pair; pairs of another size than the first are scaled to it.
+
+        :param original: the input frame
+        :param stabilized: its output
+        """
+        pair = np.hstack([to_bgr8(original), to_bgr8(stabilized)])
+        if self._writer is None:
+            self._size = (pair.shape[1], pair.shape[0])
+            self._writer = open_video_writer(self._path, self._fps, self._size)
+        if (pair.shape[1], pair.shape[0]) != self._size:
+            pair = cv2.resize(pair, self._size, interpolation=cv2.INTER_AREA)
+        self._writer.write(pair)
+
+    def close(self) -> None:
+        """Finish the file."""
+        if self._writer is not None:
+            self._writer.release()
+
+
+class Progress:
+    """A one-line progress bar with frames/s and ETA, shown only on a terminal."""
+
+    def __init__(self, total: Optional[int], stream: TextIO = sys.stderr) -> None:
+        """
+        Start timing.
+
+        :param total: frames expected (None when unknown)
+        :param stream: where to draw
+        """
+        self._total, self._stream = total, stream
+        self._enabled = stream.isatty()
+        self._start = self._last = time.monotonic()
+
+    def update(self, done: int) -> None:
+        """
+        Redraw at most five times a second.
+
+        :param done: frames processed so far
+        """
+        now = time.monotonic()
+        if not self._enabled or now - self._last < 0.2:
+            return
+        self._last = now
+        rate = done / max(now - self._start, 1e-9)
+        if self._total:
+            fraction = min(1.0, done / self._total)
+            bar = '#' * int(30 * fraction)
+            eta = (self._total - done) / rate if rate > 0 else math.inf
+            text = f'\r[{bar:<30}] {done}/{self._total} {rate:.1f} frames/s ETA {eta:.0f} s'
+        else:
+            text = f'\r{done} frames {rate:.1f} frames/s'
+        self._stream.write(text)
+        self._stream.flush()
+
+    def close(self) -> None:
+        """End the line."""
+        if self._enabled:
+            self._stream.write('\n')
+            self._stream.flush()

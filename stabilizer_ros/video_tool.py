@@ -1,0 +1,129 @@
+"""``stabilize_video``: stabilize a video file with the same core and report as the node."""
+
+import argparse
+from collections import Counter
+from pathlib import Path
+import sys
+from typing import Any, Dict, List, Optional, Sequence
+
+import cv2
+
+from .offline import (Emitted, OfflineRun, open_video_writer, Progress, SideBySide,
+                      summary_lines, to_bgr8, ToolError, VIDEO_CODECS, write_outputs)
+from .settings import load_params_file, Settings
+
+
+def stabilize_video(source: Path, destination: Path, settings: Optional[Settings] = None,
+                    side_by_side: bool = False, overwrite: bool = False,
+                    progress_stream: Any = sys.stderr) -> Dict[str, Any]:
+    """
+    Stabilize a video file into another one of the same size and frame rate.
+
+    Frames are stamped ``index / fps``.
+
+    :param source: mp4, avi, mkv, ... file OpenCV can read
+    :param destination: output file; ``.mkv``/``.avi`` are written lossless (FFV1)
+    :param settings: stabilizer settings (defaults when None)
+    :param side_by_side: write original | stabilized instead of the stabilized frames alone
+    :param overwrite: replace an existing destination
+    :param progress_stream: where the progress bar goes (shown only on a terminal)
+    :return: the report (see :meth:`stabilizer_ros.offline.OfflineRun.report`)
+    :raises ToolError: when the input cannot be read or the output exists
+    """
+    if destination.exists() and not overwrite:
+        raise ToolError(f'{destination} exists; pass --overwrite to replace it')
+    if destination.suffix.lower() not in VIDEO_CODECS:
+        raise ToolError(f'{destination}: unknown video extension; use one of '
+                        f'{", ".join(sorted(VIDEO_CODECS))}')
+    capture = cv2.VideoCapture(str(source))
+    if not capture.isOpened():
+        raise ToolError(f'{source}: OpenCV cannot read this video')
+    fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
+    total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
+    run = OfflineRun((settings or Settings()).core, keep_originals=side_by_side)
+    output = _Output(destination, fps, side_by_side, run)
+    progress, rejected, index, interrupted = Progress(total, progress_stream), Counter(), 0, False
+    try:
+        while True:
+            ok, frame = capture.read()
+            if not ok:
+                break
+            try:
+                output.write(run.push(frame, index / fps))
+            except ValueError as error:
+                if not rejected:
+                    print(f'warning: skipped frame {index}: {error}', file=sys.stderr)
+                rejected['unusable_image'] += 1
+            index += 1
+            progress.update(index)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        output.write(run.flush())
+        output.close()
+        progress.close()
+        capture.release()
+    if not run.per_frame:
+        raise ToolError(f'{source}: no frame could be read')
+    return run.report(rejected, interrupted)
+
+
+class _Output:
+    """The stabilized video, or the side-by-side one."""
+
+    def __init__(self, path: Path, fps: float, side_by_side: bool, run: OfflineRun) -> None:
+        self._path, self._fps, self._run = path, fps, run
+        self._side = SideBySide(path, fps) if side_by_side else None
+        self._writer = None
+
+    def write(self, emitted: List[Emitted]) -> None:
+        for item in emitted:
+            image = item.frame.image
+            if self._side is not None:
+                self._side.write(self._run.originals.pop(item.frame.index), image)
+                continue
+            if self._writer is None:
+                self._writer = open_video_writer(self._path, self._fps,
+                                                 (image.shape[1], image.shape[0]))
+            self._writer.write(to_bgr8(image))
+
+    def close(self) -> None:
+        if self._side is not None:
+            self._side.close()
+        if self._writer is not None:
+            self._writer.release()
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """
+    Run ``stabilize_video``.
+
+    :param argv: command-line arguments (``sys.argv[1:]`` by default)
+    :return: 0 when done, 1 on bad input, 130 when interrupted
+    """
+    parser = argparse.ArgumentParser(prog='stabilize_video', description=__doc__.strip()
+                                     .splitlines()[0].split(': ', 1)[1])
+    parser.add_argument('input', type=Path, help='video file')
+    parser.add_argument('output', type=Path, help='video file to write (.mkv: lossless FFV1)')
+    parser.add_argument('--params-file', type=Path, help="the node's parameters YAML")
+    parser.add_argument('--report', type=Path, help='write the JSON report here')
+    parser.add_argument('--plot', type=Path, help='write the trajectory PNG here')
+    parser.add_argument('--side-by-side', action='store_true',
+                        help='write original | stabilized')
+    parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
+    args = parser.parse_args(argv)
+    try:
+        settings = load_params_file(args.params_file) if args.params_file else Settings()
+        report = stabilize_video(args.input, args.output, settings, args.side_by_side,
+                                 args.overwrite)
+    except (ToolError, ValueError) as error:
+        print(f'stabilize_video: error: {error}', file=sys.stderr)
+        return 1
+    write_outputs(report, args.report, args.plot)
+    print(f'stabilize_video: {args.input} -> {args.output}')
+    print('\n'.join('  ' + line for line in summary_lines(report)))
+    return 130 if report['interrupted'] else 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,208 @@
+"""stabilize_bag on bags written here with rosbags: ROS 2 (sqlite3, mcap) and ROS 1."""
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+import cv2
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import get_typestore, Stores
+from stabilizer_ros import bag_tool, conversions
+from stabilizer_ros.core import Motion, Stabilizer, StabilizerConfig
+from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
+from stabilizer_ros.offline import ToolError
+
+ROS2 = get_typestore(Stores.ROS2_JAZZY)
+ROS1 = get_typestore(Stores.ROS1_NOETIC)
+TOPIC = '/cam/image_raw'
+FRAMES = 40
+
+
+@pytest.fixture(scope='module')
+def sequence():
+    """Give a short shaky sequence with a freeze burst."""
+    return ShakySequence(320, 240, FRAMES, seed=8,
+                         bursts=[FreezeBurst(15, 4, Motion(ty=-0.14 * 240))])
+
+
+def image_msg(types, image: np.ndarray, stamp: float, compressed: bool = False):
+    """Build a (compressed) image message of a typestore."""
+    t = types.types
+    sec, nanosec = divmod(round(stamp * 1e9), 1_000_000_000)
+    fields = {'stamp': t['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
+              'frame_id': 'cam'}
+    if 'seq' in [name for name, _ in types.fielddefs['std_msgs/msg/Header'][1]]:
+        fields['seq'] = 0
+    header = t['std_msgs/msg/Header'](**fields)
+    if compressed:
+        data = np.frombuffer(cv2.imencode('.jpg', image)[1].tobytes(), np.uint8)
+        return t['sensor_msgs/msg/CompressedImage'](header=header, format='jpeg', data=data)
+    return t['sensor_msgs/msg/Image'](header=header, height=image.shape[0],
+                                      width=image.shape[1], encoding='bgr8', is_bigendian=0,
+                                      step=image.shape[1] * 3, data=image.reshape(-1))
+
+
+def write_ros2_bag(path: Path, sequence, storage: str = 'sqlite3', compressed: bool = False,
+                   corrupt: tuple = (), topic: str = TOPIC) -> None:
+    """Write the sequence and a chatter topic into a ROS 2 bag."""
+    msgtype = 'sensor_msgs/msg/CompressedImage' if compressed else 'sensor_msgs/msg/Image'
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    with Writer(path, version=9, storage_plugin=plugin) as writer:
+        images = writer.add_connection(topic, msgtype, typestore=ROS2)
+        chatter = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=ROS2)
+        for index, (image, stamp) in enumerate(sequence):
+            log_time = round(stamp * 1e9)
+            raw = ROS2.serialize_cdr(image_msg(ROS2, image, stamp, compressed), msgtype)
+            writer.write(images, log_time, raw[:40] if index in corrupt else raw)
+            writer.write(chatter, log_time + 1, ROS2.serialize_cdr(
+                ROS2.types['std_msgs/msg/String'](data=f'hello {index}'), 'std_msgs/msg/String'))
+
+
+def read_topics(path: Path) -> dict:
+    """Return every topic's deserialized messages (None where corrupt) and bag times."""
+    topics = {}
+    with AnyReader([path], default_typestore=ROS2) as reader:
+        for connection, log_time, raw in reader.messages():
+            try:
+                msg = reader.deserialize(raw, connection.msgtype)
+            except AnyReaderError:
+                msg = None
+            topics.setdefault(connection.topic, []).append((log_time, msg))
+    return topics
+
+
+def stamps(messages) -> list:
+    """Return the header stamps of (time, message) pairs."""
+    return [conversions.stamp_seconds(msg.header.stamp) for _, msg in messages]
+
+
+@pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
+def test_round_trip_keeps_every_topic_and_adds_the_outputs(tmp_path, sequence, storage):
+    """One stabilized frame per input with its stamp and bag time; other topics unchanged."""
+    write_ros2_bag(tmp_path / 'in', sequence, storage)
+    report = bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'out', storage=storage)
+    source, result = read_topics(tmp_path / 'in'), read_topics(tmp_path / 'out')
+    assert [m.data for _, m in result['/chatter']] == [m.data for _, m in source['/chatter']]
+    assert len(result[TOPIC]) == FRAMES
+    outputs = bag_tool.output_topics(TOPIC)
+    assert outputs['image_stabilized'] == '/cam/image_stabilized'
+    assert outputs['freeze'] == '/cam/stabilizer/freeze'
+    for name in outputs.values():
+        assert stamps(result[name]) == pytest.approx(list(sequence.stamps), abs=1e-9)
+        assert [t for t, _ in result[name]] == [t for t, _ in source[TOPIC]]
+    stabilizer = Stabilizer(StabilizerConfig())
+    expected = [o for image, stamp in sequence for o in stabilizer.push(image, stamp)]
+    expected += stabilizer.flush()
+    for (_, msg), core in zip(result[outputs['image_stabilized']], expected):
+        assert np.array_equal(np.asarray(msg.data).reshape(240, 320, 3), core.image)
+    frozen = {item['index']: item['reason'] for item in report['frozen']}
+    assert frozen == sequence.expected_freezes
+    freeze_levels = [msg.status[0].level for _, msg in result[outputs['freeze']]]
+    assert freeze_levels.count(1) == len(sequence.expected_freezes)
+    assert report['itf_after'] > report['itf_before']
+
+
+def test_ros1_bag_and_compressed_images(tmp_path, sequence):
+    """A ROS 1 bag of CompressedImage is converted, decoded, stabilized and copied."""
+    path = tmp_path / 'flight.bag'
+    with Writer1(path) as writer:
+        images = writer.add_connection(TOPIC + '/compressed', 'sensor_msgs/msg/CompressedImage',
+                                       typestore=ROS1)
+        chatter = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=ROS1)
+        for index, (image, stamp) in enumerate(sequence):
+            log_time = round(stamp * 1e9) + 1
+            writer.write(images, log_time, ROS1.serialize_ros1(
+                image_msg(ROS1, image, stamp, compressed=True),
+                'sensor_msgs/msg/CompressedImage'))
+            writer.write(chatter, log_time, ROS1.serialize_ros1(
+                ROS1.types['std_msgs/msg/String'](data=f'hi {index}'), 'std_msgs/msg/String'))
+    report = bag_tool.stabilize_bag(path, tmp_path / 'out')
+    result = read_topics(tmp_path / 'out')
+    assert report['topic'] == TOPIC + '/compressed'
+    assert len(result['/chatter']) == FRAMES
+    stabilized = result['/cam/image_stabilized']
+    assert len(stabilized) == FRAMES and stabilized[0][1].encoding == 'bgr8'
+    assert stamps(stabilized) == pytest.approx(list(sequence.stamps), abs=1e-6)
+
+
+def test_corrupt_messages_are_skipped_and_counted(tmp_path, sequence):
+    """Truncated messages are reported and skipped; every good frame still comes out."""
+    write_ros2_bag(tmp_path / 'in', sequence, corrupt=(5, 30))
+    report = bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'out')
+    assert report['rejected'] == {'corrupt_message': 2}
+    assert report['frames'] == FRAMES - 2
+    result = read_topics(tmp_path / 'out')
+    assert len(result[TOPIC]) == FRAMES
+    good = [s for i, s in enumerate(sequence.stamps) if i not in (5, 30)]
+    assert stamps(result['/cam/image_stabilized']) == pytest.approx(good, abs=1e-9)
+
+
+def test_bad_choices_are_clear_errors(tmp_path, sequence):
+    """Missing input, missing topic, a non-image topic, two image topics, existing output."""
+    write_ros2_bag(tmp_path / 'in', list(sequence)[:3])
+    with pytest.raises(ToolError, match='does not exist'):
+        bag_tool.stabilize_bag(tmp_path / 'nothing', tmp_path / 'out')
+    with pytest.raises(ToolError, match=r'not in the bag.*/cam/image_raw \(Image\)'):
+        bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'out', topic='/missing')
+    with pytest.raises(ToolError, match='std_msgs/msg/String, not sensor_msgs'):
+        bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'out', topic='/chatter')
+    (tmp_path / 'taken').mkdir()
+    with pytest.raises(ToolError, match='--overwrite'):
+        bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'taken')
+    bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'taken', overwrite=True)
+    assert len(read_topics(tmp_path / 'taken')['/cam/image_stabilized']) == 3
+    with Writer(tmp_path / 'two', version=9) as writer:
+        for topic in ('/a/image_raw', '/b/image_raw'):
+            writer.add_connection(topic, 'sensor_msgs/msg/Image', typestore=ROS2)
+    with pytest.raises(ToolError, match='2 image topics.*/a/image_raw.*/b/image_raw'):
+        bag_tool.stabilize_bag(tmp_path / 'two', tmp_path / 'out2')
+
+
+def test_command_line_writes_report_plot_and_video(tmp_path, sequence):
+    """The command writes the JSON report with its stable keys, the plot and the video."""
+    write_ros2_bag(tmp_path / 'in', sequence)
+    code = bag_tool.main([str(tmp_path / 'in'), str(tmp_path / 'out'), '--topic', TOPIC,
+                          '--report', str(tmp_path / 'r.json'), '--plot',
+                          str(tmp_path / 'p.png'), '--video', str(tmp_path / 'v.mkv')])
+    assert code == 0
+    report = json.loads((tmp_path / 'r.json').read_text())
+    for key in ('frames', 'itf_before', 'itf_after', 'jitter_attenuation', 'fps', 'frozen',
+                'per_frame'):
+        assert key in report
+    assert report['frames'] == FRAMES and len(report['per_frame']) == FRAMES
+    assert set(report['frozen'][0]) == {'index', 'stamp', 'reason'}
+    assert cv2.imread(str(tmp_path / 'p.png')) is not None
+    video = cv2.VideoCapture(str(tmp_path / 'v.mkv'))
+    assert video.get(cv2.CAP_PROP_FRAME_COUNT) == FRAMES
+    assert video.get(cv2.CAP_PROP_FRAME_WIDTH) == 640
+    assert bag_tool.main([str(tmp_path / 'in'), str(tmp_path / 'out')]) == 1
+
+
+def test_interrupted_run_leaves_a_valid_bag(tmp_path):
+    """SIGINT mid-run exits 130 and leaves a closed bag holding the frames done."""
+    long = ShakySequence(320, 240, 600, seed=2)
+    write_ros2_bag(tmp_path / 'in', long)
+    process = subprocess.Popen([sys.executable, '-m', 'stabilizer_ros.bag_tool',
+                                str(tmp_path / 'in'), str(tmp_path / 'out')],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               env=dict(os.environ, PYTHONUNBUFFERED='1'))
+    started = tmp_path / 'out' / 'out.db3'
+    while not started.exists() and process.poll() is None:
+        time.sleep(0.01)
+    time.sleep(0.7)
+    os.kill(process.pid, signal.SIGINT)
+    assert process.wait(timeout=60) == 130, process.stdout.read()
+    with Reader(tmp_path / 'out') as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert 0 < counts['/cam/image_stabilized'] < 600
+    assert counts['/cam/image_stabilized'] == counts['/cam/stabilizer/freeze']
+    assert len(read_topics(tmp_path / 'out')['/cam/image_stabilized']) == \
+        counts['/cam/image_stabilized']

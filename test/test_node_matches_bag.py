@@ -1,0 +1,51 @@
+"""The live node and stabilize_bag give the same frames and motion for the same input."""
+
+from geometry_msgs.msg import TransformStamped
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rostools import image_message, RosHarness, wait_until
+from sensor_msgs.msg import Image
+from stabilizer_ros import bag_tool
+from stabilizer_ros.core import Motion
+from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
+from stabilizer_ros.node import StabilizerNode
+from stabilizer_ros.settings import Settings
+
+from test_bag_tool import read_topics, TOPIC, write_ros2_bag
+
+
+def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):
+    """Same parameters, same frames: identical images, intentions and corrections."""
+    sequence = ShakySequence(320, 240, 36, seed=12,
+                             bursts=[FreezeBurst(10, 3, Motion(tx=0.13 * 320))])
+    values = {'freeze.max_rotation': 0.05, 'intention.window_after': 7,
+              'compensation.border': 'reflect'}
+    write_ros2_bag(tmp_path / 'in', sequence)
+    bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'out', TOPIC,
+                           Settings().with_values(values))
+    offline = read_topics(tmp_path / 'out')
+
+    harness = RosHarness()
+    try:
+        node = harness.add_node(StabilizerNode(
+            context=harness.context, namespace=harness.namespace,
+            parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]
+            + [Parameter('flush_timeout', value=0.3)]))
+        images = harness.record(Image, 'image_stabilized')
+        corrections = harness.record(TransformStamped, 'stabilizer/correction')
+        publisher = harness.publisher(Image, 'image_raw')
+        assert wait_until(lambda: publisher.get_subscription_count() > 0)
+        for image, stamp in sequence:
+            publisher.publish(image_message(image, stamp, frame_id='cam'))
+        assert wait_until(lambda: len(images) == 36 and len(corrections) == 36)
+        assert node.get_parameter('intention.window_after').value == 7
+    finally:
+        harness.close()
+    for live, (_, recorded) in zip(images, offline['/cam/image_stabilized']):
+        assert np.array_equal(np.frombuffer(live.data, np.uint8), np.asarray(recorded.data))
+    for live, (_, recorded) in zip(corrections, offline['/cam/stabilizer/correction']):
+        a, b = live.transform, recorded.transform
+        assert (a.translation.x, a.translation.y, a.translation.z, a.rotation.z) == \
+            pytest.approx((b.translation.x, b.translation.y, b.translation.z, b.rotation.z),
+                          abs=1e-12)
