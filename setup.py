@@ -40,6 +40,8 @@ setup(
             'stabilizer_node_benchmark = stabilizer_ros.node_benchmark:main',
             'stabilize_bag = stabilizer_ros.bag_tool:main',
             'stabilize_video = stabilizer_ros.video_tool:main',
+            'stabilizer_evaluate = stabilizer_ros.evaluate:main',
+            'stabilizer_sweep = stabilizer_ros.sweep:main',
         ],
     },
 )

@@ -1,0 +1,428 @@
+"""
+``stabilizer_sweep``: the paper's exhaustive search for the intention window size.
+
+For N = 1 .. ``--max-window`` the input is stabilized with N frames before and N after each
+frame in the intention window. For every N it reports the ITF of the result and the RMSE of
+each motion parameter of its intention against the all-samples intention (the paper's eq. 11;
+:func:`stabilizer_ros.core.metrics.all_samples_intention`), plots them as the paper's Fig. 3
+(ITF) and Fig. 4 (RMSE), and reports the knee: the smallest N from which every curve stays
+within a stated tolerance of the all-samples result: the ITF within ``--tolerance-db`` of the
+all-samples ITF, and each RMSE under ``--tolerance-px`` of displacement at the frame corner
+(see :func:`limits` and :func:`knee`).
+
+The motion is measured once: the measured path (and each freeze decision) does not depend on
+the window. Per N only the intention is filtered again and the frames warped again, with the
+core's own filter (:func:`~stabilizer_ros.core.intention.intention_at`) and compensator, which
+gives exactly what a :class:`~stabilizer_ros.core.Stabilizer` with that window outputs.
+"""
+
+import argparse
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+import sys
+import time
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
+
+import cv2
+import numpy as np
+
+from .core import metrics, Motion, Stabilizer, StabilizerConfig
+from .core.compensation import Compensator
+from .core.intention import intention_at
+from .core.synthetic import ShakySequence
+
+CSV_COLUMNS = ('window', 'itf') + tuple(f'rmse_{name}' for name in metrics.PARAMETERS)
+UNITS = {'scale': 'ratio', 'theta': 'rad', 'tx': 'px', 'ty': 'px'}
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    """The result of one window size: N before and N after."""
+
+    window: int
+    itf: float
+    rmse: Dict[str, float]
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Every window's row, the ITF of the input and of the all-samples result, the frame size."""
+
+    rows: List[SweepRow]
+    input_itf: float
+    all_samples_itf: float
+    width: int
+    height: int
+
+    def curves(self) -> Dict[str, Tuple[List[float], float]]:
+        """
+        Return each curve with its all-samples value, keyed by the CSV column name.
+
+        :return: ``{'itf': (values for N = 1..max, all-samples ITF), 'rmse_tx': (..., 0.0)}``
+        """
+        curves = {'itf': ([row.itf for row in self.rows], self.all_samples_itf)}
+        for name in metrics.PARAMETERS:
+            curves[f'rmse_{name}'] = ([row.rmse[name] for row in self.rows], 0.0)
+        return curves
+
+
+class SteadyPanSequence(ShakySequence):
+    """
+    A :class:`ShakySequence` whose intended path is a steady pan: no weave, roll or zoom.
+
+    The jitter, scene, noise and events are the base sequence's. This is the setting in
+    which the all-samples filter is the ideal one (a drone flying or hovering steadily): the
+    least-squares line through the whole path is then the intended path itself.
+    """
+
+    def _paths(self, count: int, amplitude: float) -> Tuple[List[Motion], np.ndarray]:
+        # ShakySequence's hook for its (intended, jitter) paths; test_sweep checks it holds.
+        _, jitter = super()._paths(count, amplitude)
+        pan = 1.2 * self.width / 640.0
+        return [Motion(tx=pan * k) for k in range(count)], jitter
+
+
+def measure_path(frames: Sequence[np.ndarray], stamps: Sequence[float],
+                 config: StabilizerConfig) -> List[Motion]:
+    """
+    Run the stabilizer once and return the measured ``cur_from_first`` path of every frame.
+
+    :param frames: the input images
+    :param stamps: their times, seconds
+    :param config: the stabilizer configuration (its window does not change the path)
+    :return: one motion per frame (frozen frames hold the path)
+    :raises ValueError: when the stream breaks into segments (size change, stamp backwards)
+    """
+    stabilizer = Stabilizer(config)
+    outputs = []
+    for image, stamp in zip(frames, stamps):
+        outputs.extend(stabilizer.push(image, float(stamp)))
+    outputs.extend(stabilizer.flush())
+    if stabilizer.segment_breaks:
+        raise ValueError('the input breaks into segments '
+                         f'({dict(stabilizer.segment_breaks)}); sweep one segment at a time')
+    return [frame.path for frame in outputs]
+
+
+def window_intention(path: Sequence[Motion], window: int,
+                     config: StabilizerConfig) -> List[Motion]:
+    """
+    Filter the path with N frames before and N after, as the stabilizer would.
+
+    :param path: the measured path, one motion per frame
+    :param window: N
+    :param config: the configuration whose filter weights are used
+    :return: the intention, one motion per frame
+    """
+    intention = config.with_values({'intention.window_before': window,
+                                    'intention.window_after': window}).intention
+    values = np.array([motion.vector() for motion in path])
+    return [Motion.from_vector(intention_at(values, index, intention))
+            for index in range(len(values))]
+
+
+def stabilized_frames(frames: Sequence[np.ndarray], path: Sequence[Motion],
+                      intention: Sequence[Motion],
+                      config: StabilizerConfig) -> Iterator[np.ndarray]:
+    """
+    Warp every frame by its correction ``intention ∘ path⁻¹``, as the stabilizer does.
+
+    :param frames: the input images
+    :param path: the measured path, one motion per frame
+    :param intention: the intended path, one motion per frame
+    :param config: the configuration whose compensation is used
+    :return: an iterator of the output images
+    """
+    height, width = frames[0].shape[:2]
+    compensator = Compensator(config.compensation, width, height)
+    for image, measured, intended in zip(frames, path, intention):
+        _, warp = compensator.warp_for(measured.inverse().then(intended))
+        yield compensator.apply(image, warp)
+
+
+def sweep(frames: Sequence[np.ndarray], stamps: Sequence[float], max_window: int,
+          config: Optional[StabilizerConfig] = None, region: float = 1.0) -> SweepResult:
+    """
+    Stabilize with every window N = 1 .. ``max_window`` and score each result.
+
+    :param frames: the input images (at least 3)
+    :param stamps: their times, seconds
+    :param max_window: the largest N
+    :param config: the stabilizer configuration apart from the window (defaults otherwise);
+        the all-samples intention has moving-average weights, so keep that filter
+    :param region: fraction of width and height, centred, that the ITF counts
+    :return: one row per N, with the input's and the all-samples result's ITF
+    """
+    config = config or StabilizerConfig()
+    path = measure_path(frames, stamps, config)
+    ideal = metrics.all_samples_intention(path)
+    rows = []
+    for window in range(1, max_window + 1):
+        intention = window_intention(path, window, config)
+        rows.append(SweepRow(
+            window, metrics.itf(stabilized_frames(frames, path, intention, config), region),
+            metrics.parameter_rmse(intention, ideal)))
+    height, width = frames[0].shape[:2]
+    return SweepResult(rows, metrics.itf(frames, region),
+                       metrics.itf(stabilized_frames(frames, path, ideal, config), region),
+                       width, height)
+
+
+def limits(result: SweepResult, tolerance_px: float,
+           tolerance_db: float) -> Dict[str, float]:
+    """
+    Return how far each curve may be from its all-samples value, in the curve's unit.
+
+    An RMSE counts as reached when the intention it measures is, on average, less than
+    ``tolerance_px`` from the all-samples one at the frame corner: tx and ty directly, theta
+    and scale (``s - 1``) times the half diagonal ``r``, since a roll by theta (or a zoom by
+    s) moves the corner by about ``theta * r`` (or ``(s - 1) * r``) pixels.
+
+    :param result: the sweep (for its frame size)
+    :param tolerance_px: pixels at the frame corner, for the RMSE curves
+    :param tolerance_db: dB, for the ITF curve
+    :return: ``{'itf': dB, 'rmse_scale': ratio, 'rmse_theta': rad, 'rmse_tx': px, ...}``
+    """
+    radius = float(np.hypot((result.width - 1) / 2.0, (result.height - 1) / 2.0))
+    return {'itf': tolerance_db, 'rmse_scale': tolerance_px / radius,
+            'rmse_theta': tolerance_px / radius, 'rmse_tx': tolerance_px,
+            'rmse_ty': tolerance_px}
+
+
+def knee(values: Sequence[float], target: float, limit: float) -> Optional[int]:
+    """
+    Return the smallest N from which a curve stays within ``limit`` of its all-samples value.
+
+    Within means ``|value(N) - target| <= limit`` at N and at every larger N swept, so a
+    curve that dips in and out again is not taken at the dip.
+
+    :param values: the curve for N = 1, 2, ...
+    :param target: its all-samples value
+    :param limit: how far it may be, in its unit
+    :return: N, or None when the curve is not within the limit at the largest N
+    """
+    found = None
+    for index in range(len(values) - 1, -1, -1):
+        if not abs(values[index] - target) <= limit:
+            break
+        found = index + 1
+    return found
+
+
+def knees(result: SweepResult, tolerance_px: float = 0.25,
+          tolerance_db: float = 0.25) -> Dict[str, Optional[int]]:
+    """
+    Return every curve's knee and, under ``all``, the largest (None if any curve has none).
+
+    :param result: the sweep
+    :param tolerance_px: pixels at the frame corner, for the RMSE curves (see :func:`limits`)
+    :param tolerance_db: dB, for the ITF curve
+    :return: ``{'itf': N, 'rmse_scale': N, ..., 'all': N}``
+    """
+    allowed = limits(result, tolerance_px, tolerance_db)
+    found = {name: knee(values, target, allowed[name])
+             for name, (values, target) in result.curves().items()}
+    found['all'] = None if None in found.values() else max(found.values())
+    return found
+
+
+def write_csv(result: SweepResult, path: Path) -> None:
+    """
+    Write one row per N: ``window,itf,rmse_scale,rmse_theta,rmse_tx,rmse_ty``.
+
+    :param result: the sweep
+    :param path: the CSV file to write
+    """
+    with open(path, 'w', newline='') as stream:
+        writer = csv.writer(stream)
+        writer.writerow(CSV_COLUMNS)
+        for row in result.rows:
+            writer.writerow([row.window, row.itf] + [row.rmse[name] for name in
+                                                     metrics.PARAMETERS])
+
+
+def plot(result: SweepResult, found: Dict[str, Optional[int]], allowed: Dict[str, float],
+         path: Path, title: str) -> None:
+    """
+    Plot ITF (as the paper's Fig. 3) and each parameter's RMSE (Fig. 4) against N.
+
+    Each panel marks its curve's knee and limit; the ITF panel also marks the overall knee.
+
+    :param result: the sweep
+    :param found: the knees from :func:`knees`
+    :param allowed: the limits from :func:`limits`
+    :param path: the image file to write (PNG by its suffix)
+    :param title: the figure's title
+    """
+    from matplotlib.figure import Figure
+
+    windows = [row.window for row in result.rows]
+    figure = Figure(figsize=(10.0, 9.0), layout='constrained')
+    grid = figure.add_gridspec(3, 2)
+    axes = figure.add_subplot(grid[0, :])
+    axes.plot(windows, [row.itf for row in result.rows], 'o-', label='N before and N after')
+    axes.axhline(result.all_samples_itf, linestyle='--', color='grey', label='all samples')
+    axes.axhspan(result.all_samples_itf - allowed['itf'], result.all_samples_itf
+                 + allowed['itf'], color='grey', alpha=0.2, label='limit')
+    axes.axhline(result.input_itf, linestyle=':', color='black', label='input')
+    _mark_knee(axes, found['itf'])
+    if found['all'] is not None:
+        axes.axvline(found['all'], linestyle='-.', color='black',
+                     label=f'knee of every curve N = {found["all"]}')
+    axes.set(xlabel='window N', ylabel='ITF (dB)', title='ITF against the window (Fig. 3)')
+    axes.legend(loc='lower right')
+    for index, name in enumerate(metrics.PARAMETERS):
+        axes = figure.add_subplot(grid[1 + index // 2, index % 2])
+        axes.plot(windows, [row.rmse[name] for row in result.rows], 'o-', markersize=3)
+        axes.axhline(allowed[f'rmse_{name}'], linestyle='--', color='grey', label='limit')
+        _mark_knee(axes, found[f'rmse_{name}'])
+        axes.legend(loc='best')
+        axes.set(xlabel='window N', ylabel=f'RMSE ({UNITS[name]})',
+                 title=f'{name} against the all-samples intention (Fig. 4)')
+        axes.set_ylim(bottom=0.0)
+    figure.suptitle(title)
+    figure.savefig(path, dpi=100)
+
+
+def _mark_knee(axes: Any, window: Optional[int]) -> None:
+    if window is not None:
+        axes.axvline(window, linestyle=':', color='red', label=f'knee N = {window}')
+
+
+def read_video(path: Path) -> Tuple[List[np.ndarray], np.ndarray]:
+    """
+    Read every frame of a video file into memory, with stamps from its frame rate.
+
+    :param path: any file OpenCV's video reader opens
+    :return: the frames and their stamps (seconds; 30 fps when the file does not say)
+    :raises ValueError: when the file cannot be read
+    """
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        raise ValueError(f'cannot open {path} as a video')
+    fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
+    frames = []
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            break
+        frames.append(frame)
+    capture.release()
+    return frames, np.arange(len(frames)) / fps
+
+
+def format_table(result: SweepResult, found: Dict[str, Optional[int]],
+                 allowed: Dict[str, float]) -> List[str]:
+    """
+    Lay the sweep out as text: one row per N, the all-samples row, then the knees.
+
+    :param result: the sweep
+    :param found: the knees from :func:`knees`
+    :param allowed: the limits the knees were found with, from :func:`limits`
+    :return: the lines
+    """
+    lines = [f'{"N":>4}{"ITF dB":>10}{"scale":>12}{"theta rad":>12}{"tx px":>10}{"ty px":>10}']
+    for row in result.rows:
+        rmse = row.rmse
+        lines.append(f'{row.window:>4}{row.itf:>10.3f}{rmse["scale"]:>12.6f}'
+                     f'{rmse["theta"]:>12.6f}{rmse["tx"]:>10.4f}{rmse["ty"]:>10.4f}')
+    lines.append(f'{"all":>4}{result.all_samples_itf:>10.3f}{0.0:>12.6f}{0.0:>12.6f}'
+                 f'{0.0:>10.4f}{0.0:>10.4f}')
+    lines.append(f'input ITF {result.input_itf:.3f} dB')
+
+    def name(window: Optional[int]) -> str:
+        return 'not reached' if window is None else str(window)
+
+    per_curve = ', '.join(f'{key} {name(value)} (limit {allowed[key]:.3g})'
+                          for key, value in found.items() if key != 'all')
+    lines.append(f'knee, from which every curve stays within its limit of the all-samples '
+                 f'result: N = {name(found["all"])}')
+    lines.append(f'  {per_curve}')
+    return lines
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """
+    Run the sweep and print its table; optionally write the CSV and the plot.
+
+    :param argv: command-line arguments (``sys.argv[1:]`` by default)
+    :return: process exit code
+    """
+    summary = __doc__.strip().splitlines()[0].replace('``', '')
+    parser = argparse.ArgumentParser(description=summary)
+    parser.add_argument('input', nargs='?', help='a video file, or the word generated')
+    parser.add_argument('--generated', action='store_true',
+                        help='sweep a generated shaky sequence (as INPUT generated)')
+    parser.add_argument('--max-window', type=int, default=30, help='largest N (1-500)')
+    parser.add_argument('--csv', type=Path, help='write one row per N to this CSV file')
+    parser.add_argument('--plot', type=Path, help='write the curves to this image (PNG)')
+    parser.add_argument('--tolerance-px', type=float, default=0.25,
+                        help='knee: largest RMSE against the all-samples intention, pixels '
+                        'at the frame corner')
+    parser.add_argument('--tolerance-db', type=float, default=0.25,
+                        help='knee: largest ITF difference to the all-samples result, dB')
+    parser.add_argument('--region', type=float, default=1.0,
+                        help='fraction of width and height, centred, that the ITF counts')
+    parser.add_argument('--motion', choices=('steady', 'weave'), default='steady',
+                        help='generated intended path: a steady pan, or the weaving pan with '
+                        'roll and zoom of the demo sequence')
+    parser.add_argument('--size', default='640x480', help='generated WIDTHxHEIGHT')
+    parser.add_argument('--frames', type=int, default=200, help='generated sequence length')
+    parser.add_argument('--seed', type=int, default=1, help='generated sequence seed')
+    args = parser.parse_args(argv)
+    generated = args.generated or args.input == 'generated'
+    if args.generated and args.input not in (None, 'generated'):
+        parser.error('give a video or --generated, not both')
+    if not generated and args.input is None:
+        parser.error('give a video file, or generated')
+    if not 1 <= args.max_window <= 500:
+        parser.error('--max-window must be in 1-500')
+    if not 0.0 < args.region <= 1.0:
+        parser.error('--region must be in (0, 1]')
+    if args.tolerance_px < 0.0 or args.tolerance_db < 0.0:
+        parser.error('--tolerance-px and --tolerance-db must not be negative')
+    if generated:
+        if args.frames < 3:
+            parser.error('--frames must be at least 3')
+        width, height = (int(v) for v in args.size.lower().split('x'))
+        kind = SteadyPanSequence if args.motion == 'steady' else ShakySequence
+        sequence = kind(width, height, args.frames, seed=args.seed)
+        frames = [sequence.frame(index) for index in range(len(sequence))]
+        stamps = sequence.stamps
+        title = (f'generated {width}x{height}, {len(frames)} frames, {args.motion} pan, '
+                 f'seed {args.seed}')
+    else:
+        try:
+            frames, stamps = read_video(Path(args.input))
+        except ValueError as error:
+            print(f'stabilizer_sweep: {error}', file=sys.stderr)
+            return 1
+        if len(frames) < 3:
+            print(f'stabilizer_sweep: {args.input} has {len(frames)} frames; at least 3 are '
+                  'needed', file=sys.stderr)
+            return 1
+        height, width = frames[0].shape[:2]
+        title = f'{Path(args.input).name}, {width}x{height}, {len(frames)} frames'
+    start = time.perf_counter()
+    try:
+        result = sweep(frames, stamps, args.max_window, region=args.region)
+    except ValueError as error:
+        print(f'stabilizer_sweep: {error}', file=sys.stderr)
+        return 1
+    allowed = limits(result, args.tolerance_px, args.tolerance_db)
+    found = knees(result, args.tolerance_px, args.tolerance_db)
+    print(f'stabilizer_sweep: {title}; N = 1..{args.max_window} before and after; '
+          f'{time.perf_counter() - start:.1f} s')
+    print('  RMSE (eq. 11) against the all-samples intention, per parameter')
+    for line in format_table(result, found, allowed):
+        print('  ' + line)
+    if args.csv is not None:
+        write_csv(result, args.csv)
+    if args.plot is not None:
+        plot(result, found, allowed, args.plot, title)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,149 @@
+"""``stabilizer_sweep``: refiltering matches the stabilizer, the curves' shape, knees, the CLI."""
+
+import csv
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from stabilizer_ros import sweep
+from stabilizer_ros.core import metrics, Motion, StabilizerConfig
+from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
+
+
+def test_refiltering_gives_exactly_the_stabilizer_output(shaky_small, shaky_small_frames,
+                                                         shaky_small_run):
+    """The path measured once, refiltered for N = 11 and rewarped, is the stabilizer's output."""
+    frames = [image for image, _ in shaky_small_frames]
+    config = StabilizerConfig()
+    path = sweep.measure_path(frames, shaky_small.stamps, config)
+    assert path == [frame.path for frame in shaky_small_run]
+    intention = sweep.window_intention(path, 11, config)
+    assert intention == [frame.intention for frame in shaky_small_run]
+    for image, frame in zip(sweep.stabilized_frames(frames, path, intention, config),
+                            shaky_small_run):
+        assert np.array_equal(image, frame.image)
+
+
+def test_refiltering_matches_a_stabilizer_with_another_window(run_stabilizer):
+    """For N = 3 before and after too, with freezes in the stream."""
+    sequence = ShakySequence(160, 120, 40, seed=6, bursts=[FreezeBurst(12, 3, Motion(tx=21.0))])
+    frames = [sequence.frame(index) for index in range(len(sequence))]
+    config = StabilizerConfig().with_values({'intention.window_before': 3,
+                                             'intention.window_after': 3})
+    expected = run_stabilizer(zip(frames, sequence.stamps), config)
+    assert sum(frame.freeze.frozen for frame in expected) == 4
+    path = sweep.measure_path(frames, sequence.stamps, StabilizerConfig())
+    produced = sweep.stabilized_frames(frames, path, sweep.window_intention(path, 3, config),
+                                       config)
+    assert all(np.array_equal(image, frame.image) for image, frame in zip(produced, expected))
+
+
+def test_measure_path_refuses_a_broken_stream():
+    """A stream that breaks into segments cannot be swept as one path."""
+    frames = [np.zeros((40, 40), np.uint8), np.zeros((40, 40), np.uint8),
+              np.zeros((48, 40), np.uint8)]
+    with pytest.raises(ValueError, match='segments'):
+        sweep.measure_path(frames, [0.0, 0.1, 0.2], StabilizerConfig())
+
+
+def test_steady_pan_sequence_keeps_the_base_jitter():
+    """The steady sequence's intention is a line, and its jitter is the base sequence's."""
+    steady = sweep.SteadyPanSequence(160, 120, 30, seed=4)
+    base = ShakySequence(160, 120, 30, seed=4)
+    assert [motion.tx for motion in steady.intended_path] == pytest.approx(
+        [0.3 * k for k in range(30)])
+    assert all(motion.ty == 0.0 and motion.theta == 0.0 for motion in steady.intended_path)
+    for steady_true, steady_intended, true, intended in zip(
+            steady.true_path, steady.intended_path, base.true_path, base.intended_path):
+        assert steady_true.vector() - steady_intended.vector() == pytest.approx(
+            true.vector() - intended.vector())
+
+
+@pytest.mark.parametrize('values, target, limit, expected', [
+    ([5.0, 3.0, 1.0, 0.5, 0.4], 0.0, 1.0, 3),
+    ([5.0, 0.5, 2.0, 0.5, 0.4], 0.0, 1.0, 4),
+    ([5.0, 3.0, 2.0], 0.0, 1.0, None),
+    ([29.0, 31.0, 31.9, 32.1], 32.0, 0.25, 3),
+    ([0.0, 0.0], 0.0, 0.0, 1),
+    ([1.0, math.nan, 0.1], 0.0, 0.5, 3),
+])
+def test_knee_hand_cases(values, target, limit, expected):
+    """The knee is the smallest N from which the curve stays within the limit."""
+    assert sweep.knee(values, target, limit) == expected
+
+
+def test_limits_convert_pixels_at_the_corner():
+    """Theta and scale limits are the pixel tolerance over the half diagonal."""
+    result = sweep.SweepResult([], 20.0, 30.0, 641, 481)
+    allowed = sweep.limits(result, 0.5, 0.2)
+    assert allowed == pytest.approx({'itf': 0.2, 'rmse_scale': 0.5 / 400.0,
+                                     'rmse_theta': 0.5 / 400.0, 'rmse_tx': 0.5,
+                                     'rmse_ty': 0.5})
+
+
+@pytest.fixture(scope='module')
+def steady_sweep():
+    """Return a 12-window sweep of a 100-frame 320x240 steady-pan sequence."""
+    sequence = sweep.SteadyPanSequence(320, 240, 100, seed=2)
+    frames = [sequence.frame(index) for index in range(len(sequence))]
+    return sweep.sweep(frames, sequence.stamps, 12)
+
+
+def test_sweep_of_a_generated_sequence_has_the_papers_shape(steady_sweep):
+    """ITF climbs to the all-samples value and flattens; each RMSE falls and flattens."""
+    rows = steady_sweep.rows
+    assert [row.window for row in rows] == list(range(1, 13))
+    itf = np.array([row.itf for row in rows])
+    assert steady_sweep.input_itf + 5.0 < itf[0] < steady_sweep.all_samples_itf - 1.0
+    assert np.all(np.abs(itf[4:] - steady_sweep.all_samples_itf) < 0.5)
+    assert np.ptp(itf[6:]) < 0.3 < itf[3] - itf[0]
+    for name in metrics.PARAMETERS:
+        curve = np.array([row.rmse[name] for row in rows])
+        assert curve[-3:].mean() < 0.5 * curve[:2].mean()
+        assert curve[0] - curve[5] > 2.0 * np.ptp(curve[-4:])
+    found = sweep.knees(steady_sweep)
+    assert found['all'] is not None and 2 <= found['all'] <= 12
+    assert found['all'] == max(found[key] for key in found if key != 'all')
+
+
+def test_sweep_tool_writes_the_csv_and_the_plot(tmp_path, capsys):
+    """The tool prints the table and the knee, and writes one CSV row per N and a PNG."""
+    table, image = tmp_path / 'sweep.csv', tmp_path / 'sweep.png'
+    assert sweep.main(['--generated', '--size', '160x120', '--frames', '40',
+                       '--max-window', '4', '--csv', str(table), '--plot', str(image)]) == 0
+    printed = capsys.readouterr().out
+    assert 'knee' in printed and 'all' in printed and '160x120, 40 frames' in printed
+    with open(table, newline='') as stream:
+        rows = list(csv.reader(stream))
+    assert rows[0] == ['window', 'itf', 'rmse_scale', 'rmse_theta', 'rmse_tx', 'rmse_ty']
+    assert [int(row[0]) for row in rows[1:]] == [1, 2, 3, 4]
+    assert all(math.isfinite(float(value)) for row in rows[1:] for value in row)
+    assert image.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_sweep_tool_reads_a_video(tmp_path, capsys):
+    """A video file is swept like a generated sequence."""
+    sequence = ShakySequence(160, 120, 30, seed=8)
+    path = tmp_path / 'clip.mkv'
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*'FFV1'), 30.0, (160, 120))
+    if not writer.isOpened():
+        pytest.skip('this OpenCV build cannot write FFV1')
+    for index in range(len(sequence)):
+        writer.write(sequence.frame(index))
+    writer.release()
+    assert sweep.main([str(path), '--max-window', '3']) == 0
+    assert 'clip.mkv, 160x120, 30 frames' in capsys.readouterr().out
+
+
+@pytest.mark.parametrize('argv', [
+    [], ['clip.mp4', '--generated'], ['generated', '--max-window', '0'],
+    ['generated', '--region', '0'], ['generated', '--frames', '2'],
+])
+def test_sweep_tool_usage_errors(argv, capsys):
+    """Contradictory or out-of-range arguments are usage errors with a reason."""
+    with pytest.raises(SystemExit) as exit_info:
+        sweep.main(argv)
+    assert exit_info.value.code == 2
+    assert 'error:' in capsys.readouterr().err
