@@ -8,11 +8,14 @@ topics next to the image topic, stamped with the source frames' headers and bag 
 
 import argparse
 from collections import Counter
+from contextlib import contextmanager
 from pathlib import Path
 import shutil
+import signal
 import sys
 import tempfile
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+import threading
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 from rosbags.convert import convert
@@ -101,6 +104,7 @@ class BagStabilizer:
         self._video = video
         self.run = OfflineRun(settings.core, keep_originals=video is not None)
         self.rejected: Counter = Counter()
+        self.stop_requested = False
         self._held: Dict[int, Tuple[Any, int, str]] = {}
         self._copies = {}
         for connection in reader.connections:
@@ -120,6 +124,8 @@ class BagStabilizer:
         """
         done = 0
         for connection, timestamp, raw in self._reader.messages():
+            if self.stop_requested:
+                return
             self._writer.write(self._copies[connection.topic], timestamp, raw)
             if connection.topic == self._topic:
                 self._stabilize(raw, timestamp)
@@ -222,25 +228,37 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
             progress = Progress(total, progress_stream)
             writer = Writer(destination, version=9, storage_plugin=plugin)
             writer.open()
-            interrupted = False
             try:
                 job = BagStabilizer(reader, writer, chosen, msgtype,
                                     settings or Settings(), side)
-                try:
+                with _stop_on_sigint(job):
                     job.process(progress)
-                except KeyboardInterrupt:
-                    interrupted = True
                 job.finish()
-            except KeyboardInterrupt:
-                raise ToolError('interrupted before any frame was processed') from None
             finally:
                 writer.close()
                 progress.close()
                 if side is not None:
                     side.close()
-    report = job.run.report(job.rejected, interrupted)
+    report = job.run.report(job.rejected, job.stop_requested)
     report.update(topic=chosen, output_topics=output_topics(chosen))
     return report
+
+
+@contextmanager
+def _stop_on_sigint(job: BagStabilizer) -> Iterator[None]:
+    """Make Ctrl-C stop the job between messages, so every frame written is whole."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def request_stop(*_: Any) -> None:
+        job.stop_requested = True
+
+    previous = signal.signal(signal.SIGINT, request_stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _as_ros2(source: Path, scratch: Path) -> Path:
