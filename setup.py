@@ -38,6 +38,7 @@ setup(
             'stabilizer_benchmark = stabilizer_ros.benchmark:main',
             'stabilizer_node = stabilizer_ros.node:main',
             'stabilizer_node_benchmark = stabilizer_ros.node_benchmark:main',
+            'stabilizer_soak = stabilizer_ros.soak:main',
             'stabilize_bag = stabilizer_ros.bag_tool:main',
             'stabilize_video = stabilizer_ros.video_tool:main',
             'stabilizer_evaluate = stabilizer_ros.evaluate:main',

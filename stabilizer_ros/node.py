@@ -38,6 +38,7 @@ from .settings import all_specs, NODE_NAME, Settings
 _LOG_INTERVAL = 5.0  # seconds between repeats of one kind of warning
 _ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last frames
 _TIMING_SAMPLES = 300
+_SMALL_DEPTH = 1000  # history of the per-frame motion and freeze topics: 3 s at 300 fps
 
 
 def _image_data(data: np.ndarray) -> array.array:
@@ -130,14 +131,19 @@ class StabilizerNode(Node):
         depth = max(10, window.window_after + self._settings.node.queue_size + 2)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
                          reliability=ReliabilityPolicy.RELIABLE)
+        # The small per-frame messages keep a deep history: one lost on the way (with Fast DDS
+        # defaults, when a burst of images overruns the 512 KB shared-memory segment) is sent
+        # again at the next heartbeat, up to 3 s later, which a shallow history no longer holds.
+        small = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(depth, _SMALL_DEPTH),
+                           reliability=ReliabilityPolicy.RELIABLE)
         overrides = QoSOverridingOptions.with_default_policies()
         self._image_pub = self.create_publisher(Image, 'image_stabilized', qos,
                                                 qos_overriding_options=overrides)
         self._motion_pubs = {
-            name: self.create_publisher(TransformStamped, '~/' + name, qos,
+            name: self.create_publisher(TransformStamped, '~/' + name, small,
                                         qos_overriding_options=overrides)
             for name in MOTION_TOPICS}
-        self._freeze_pub = self.create_publisher(DiagnosticArray, '~/freeze', qos,
+        self._freeze_pub = self.create_publisher(DiagnosticArray, '~/freeze', small,
                                                  qos_overriding_options=overrides)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
 
