@@ -43,6 +43,7 @@ setup(
             'stabilize_video = stabilizer_ros.video_tool:main',
             'stabilizer_evaluate = stabilizer_ros.evaluate:main',
             'stabilizer_sweep = stabilizer_ros.sweep:main',
+            'stabilizer_compare = stabilizer_ros.compare:main',
         ],
     },
 )

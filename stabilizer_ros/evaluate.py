@@ -146,8 +146,9 @@ class _StreamMeter:
                 'stability_translation': translation, 'stability_rotation': rotation}
 
 
-def evaluate(original: Iterable[Keyed], stabilized: Iterable[Keyed],
-             region: float = 0.8) -> Tuple[Dict[str, Dict[str, float]], Dict[str, int]]:
+def evaluate(original: Iterable[Keyed], stabilized: Iterable[Keyed], region: float = 0.8,
+             cropping: Optional[metrics.CroppingMeter] = None
+             ) -> Tuple[Dict[str, Dict[str, float]], Dict[str, int]]:
     """
     Score two keyed frame streams; frames with equal keys are an (input, output) pair.
 
@@ -157,11 +158,13 @@ def evaluate(original: Iterable[Keyed], stabilized: Iterable[Keyed],
     :param original: ``(key, image)`` of the input video, keys increasing
     :param stabilized: ``(key, image)`` of the stabilized video, keys increasing
     :param region: fraction of width and height, centred, of the central ITF
+    :param cropping: the meter of the pairs (a new one by default), for a caller that wants
+        each pair's ``output_from_input`` homography
     :return: the metrics, ``{'original': {...}, 'stabilized': {...}}`` (NaN where undefined),
         and counts: frames of each, pairs, pairs and steps whose homography fit failed
     """
     streams = {'original': _StreamMeter(region), 'stabilized': _StreamMeter(region)}
-    cropping = metrics.CroppingMeter()
+    cropping = metrics.CroppingMeter() if cropping is None else cropping
     frames = {'original': 0, 'stabilized': 0}
     sources = {'original': iter(original), 'stabilized': iter(stabilized)}
     current = {name: next(source, None) for name, source in sources.items()}

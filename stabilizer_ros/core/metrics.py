@@ -419,6 +419,7 @@ class CroppingMeter:
         """Start an empty measurement."""
         self._crops: List[float] = []
         self._distortions: List[float] = []
+        self.output_from_input: List[Optional[np.ndarray]] = []  # per pair, None if not fitted
         self.failed = 0
 
     def add(self, source: np.ndarray, output: np.ndarray) -> None:
@@ -429,6 +430,7 @@ class CroppingMeter:
         :param output: the output frame, same size
         """
         homography = fit_homography(source, output)
+        self.output_from_input.append(homography)
         if homography is None:
             self.failed += 1
             return
