@@ -24,9 +24,8 @@ from rosbags.typesys import get_typestore, Stores
 
 from . import conversions
 from .messages import frame_messages, MessageClasses, MOTION_TOPICS
-from .offline import (Emitted, OfflineRun, Progress, SideBySide, summary_lines, ToolError,
-                      write_outputs)
-from .settings import load_params_file, NODE_NAME, Settings
+from .offline import Emitted, OfflineRun, Progress, run_tool, SideBySide, ToolError
+from .settings import NODE_NAME, Settings
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -291,17 +290,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--video', type=Path, help='write original | stabilized video here')
     parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
     args = parser.parse_args(argv)
-    try:
-        settings = load_params_file(args.params_file) if args.params_file else Settings()
-        report = stabilize_bag(args.input, args.output, args.topic, settings, args.storage,
-                               args.video, args.overwrite)
-    except (ToolError, ValueError) as error:
-        print(f'stabilize_bag: error: {error}', file=sys.stderr)
-        return 1
-    write_outputs(report, args.report, args.plot)
-    print(f'stabilize_bag: {args.input} {report["topic"]} -> {args.output}')
-    print('\n'.join('  ' + line for line in summary_lines(report)))
-    return 130 if report['interrupted'] else 0
+    return run_tool(
+        'stabilize_bag', lambda settings: stabilize_bag(
+            args.input, args.output, args.topic, settings, args.storage, args.video,
+            args.overwrite), args.params_file, args.report, args.plot,
+        lambda report: f'{args.input} {report["topic"]} -> {args.output}')
 
 
 if __name__ == '__main__':

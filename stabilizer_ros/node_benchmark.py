@@ -21,7 +21,7 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-_DISTINCT_FRAMES = 40
+DISTINCT_FRAMES = 40
 
 
 def _profile_path() -> Optional[Path]:
@@ -36,19 +36,32 @@ def _profile_path() -> Optional[Path]:
     return next((path for path in candidates if path.exists()), None)
 
 
+def camera_payloads(width: int, height: int) -> List[array.array]:
+    """
+    Render the camera processes' frames once, as ready ``Image.data`` buffers.
+
+    :param width: frame width
+    :param height: frame height
+    :return: ``DISTINCT_FRAMES`` bgr8 buffers of a generated sequence, played in a loop
+    """
+    from .core.synthetic import ShakySequence
+
+    sequence = ShakySequence(width, height, DISTINCT_FRAMES, seed=3)
+    payloads = []
+    for index in range(DISTINCT_FRAMES):
+        buffer = array.array('B')
+        buffer.frombytes(sequence.frame(index).tobytes())
+        payloads.append(buffer)
+    return payloads
+
+
 def _camera(args: argparse.Namespace) -> None:
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
-    from .core.synthetic import ShakySequence
 
     width, height = (int(v) for v in args.size.split('x'))
-    sequence = ShakySequence(width, height, _DISTINCT_FRAMES, seed=3)
-    payloads = []
-    for index in range(_DISTINCT_FRAMES):
-        buffer = array.array('B')
-        buffer.frombytes(sequence.frame(index).tobytes())
-        payloads.append(buffer)
+    payloads = camera_payloads(width, height)
     rclpy.init()
     node = rclpy.create_node('camera', namespace=args.namespace)
     publisher = node.create_publisher(
@@ -66,7 +79,7 @@ def _camera(args: argparse.Namespace) -> None:
         msg.header.frame_id = 'camera'
         nanoseconds = round(index / args.fps * 1e9) + 1_000_000_000
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(nanoseconds, 1_000_000_000)
-        msg.data = payloads[index % _DISTINCT_FRAMES]
+        msg.data = payloads[index % DISTINCT_FRAMES]
         publisher.publish(msg)
         published.append(time.time())
     publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))

@@ -12,12 +12,13 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any, Dict, List, Optional, TextIO
+from typing import Any, Callable, Dict, List, Optional, TextIO
 
 import cv2
 import numpy as np
 
 from .core import metrics, Motion, StabilizedFrame, Stabilizer, StabilizerConfig
+from .settings import load_params_file, Settings
 
 VIDEO_CODECS = {'.mkv': 'FFV1', '.avi': 'FFV1', '.mp4': 'mp4v', '.mov': 'mp4v'}
 _PARAMETERS = ('scale', 'theta', 'tx', 'ty')
@@ -335,3 +336,28 @@ class Progress:
         if self._enabled:
             self._stream.write('\n')
             self._stream.flush()
+
+
+def run_tool(tool: str, run: Callable[[Settings], Dict[str, Any]], params_file: Optional[Path],
+             report_path: Optional[Path], plot_path: Optional[Path],
+             headline: Callable[[Dict[str, Any]], str]) -> int:
+    """
+    Run an offline tool with the parameters file, then write and print its report.
+
+    :param tool: the command's name, for messages
+    :param run: stabilizes with the given settings and returns the report
+    :param params_file: the node's parameters file (defaults when None)
+    :param report_path: where the JSON report goes (none when None)
+    :param plot_path: where the trajectory plot goes (none when None)
+    :param headline: what the summary's first line says of the report
+    :return: exit code: 0, 1 on an error (said on stderr), 130 when interrupted
+    """
+    try:
+        report = run(load_params_file(params_file) if params_file else Settings())
+    except (ToolError, ValueError) as error:
+        print(f'{tool}: error: {error}', file=sys.stderr)
+        return 1
+    write_outputs(report, report_path, plot_path)
+    print(f'{tool}: {headline(report)}')
+    print('\n'.join('  ' + line for line in summary_lines(report)))
+    return 130 if report['interrupted'] else 0

@@ -23,7 +23,6 @@ is a pass.
 """
 
 import argparse
-import array
 from dataclasses import dataclass, field
 import json
 import math
@@ -40,7 +39,6 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-_DISTINCT_FRAMES = 40
 _WINDOW_AFTER = 11
 _FLUSH_TIMEOUT = 1.0
 _CALIBRATION_SECONDS = 10.0
@@ -149,15 +147,10 @@ def _camera(args: argparse.Namespace) -> None:
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
-    from .core.synthetic import ShakySequence
+    from .node_benchmark import camera_payloads, DISTINCT_FRAMES
 
     width, height = _size(args.size)
-    sequence = ShakySequence(width, height, _DISTINCT_FRAMES, seed=3)
-    payloads = []
-    for index in range(_DISTINCT_FRAMES):
-        buffer = array.array('B')
-        buffer.frombytes(sequence.frame(index).tobytes())
-        payloads.append(buffer)
+    payloads = camera_payloads(width, height)
     rclpy.init()
     node = rclpy.create_node('camera', namespace=args.namespace)
     qos = QoSProfile(depth=_PUBLISH_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
@@ -183,7 +176,7 @@ def _camera(args: argparse.Namespace) -> None:
                 msg.header.frame_id = 'camera'
                 stamp = time.time_ns()
                 msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-                msg.data = payloads[index % _DISTINCT_FRAMES]
+                msg.data = payloads[index % DISTINCT_FRAMES]
                 publisher.publish(msg)
             index += 1
         report.append({'fps': fps, 'seconds': seconds, 'start': start_wall, 'end': time.time(),
@@ -368,7 +361,9 @@ def _phase_result(camera: _Camera, phase: Dict[str, Any], fps: float) -> Dict[st
     stamps = [stamp for stamp, _ in camera.received]
     inside = [(stamp, wall) for stamp, wall in camera.received if start <= stamp <= end]
     ages = np.array([wall - stamp / 1e9 for stamp, wall in inside]) if inside else np.zeros(0)
-    samples = [s for s in camera.samples if phase['start'] <= s['wall'] <= phase['end'] + 1.0]
+    # From the first sample with output on: before it the node has not yet warmed up.
+    samples = [s for s in camera.samples if phase['start'] <= s['wall'] <= phase['end'] + 1.0
+               and s['frames_out'] > 0]
     rss = [s['rss_mib'] for s in samples if s['rss_mib'] == s['rss_mib']]
     half = len(rss) // 2
     return {
@@ -378,7 +373,8 @@ def _phase_result(camera: _Camera, phase: Dict[str, Any], fps: float) -> Dict[st
         'age_ms_median': float(np.median(ages) * 1e3) if ages.size else math.nan,
         'age_ms_p95': float(np.percentile(ages, 95) * 1e3) if ages.size else math.nan,
         'window_ms': _WINDOW_AFTER / fps * 1e3,
-        'p95_ms_max': max((s['p95_ms'] for s in samples), default=math.nan),
+        'p95_ms_max': max((s['p95_ms'] for s in samples if not math.isnan(s['p95_ms'])),
+                          default=math.nan),
         'out_hz_median': float(np.median([s['recv_hz'] for s in samples])) if samples
         else math.nan,
         'rss_first_mib': rss[0] if rss else math.nan, 'rss_last_mib': rss[-1] if rss

@@ -31,6 +31,7 @@ from .core import metrics, Motion, Stabilizer, StabilizerConfig
 from .core.compensation import Compensator
 from .core.intention import intention_at
 from .core.synthetic import ShakySequence
+from .evaluate import EvaluationError, read_video as video_frames
 
 CSV_COLUMNS = ('window', 'itf') + tuple(f'rmse_{name}' for name in metrics.PARAMETERS)
 UNITS = {'scale': 'ratio', 'theta': 'rad', 'tx': 'px', 'ty': 'px'}
@@ -299,16 +300,12 @@ def read_video(path: Path) -> Tuple[List[np.ndarray], np.ndarray]:
     :raises ValueError: when the file cannot be read
     """
     capture = cv2.VideoCapture(str(path))
-    if not capture.isOpened():
-        raise ValueError(f'cannot open {path} as a video')
     fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
-    frames = []
-    while True:
-        ok, frame = capture.read()
-        if not ok:
-            break
-        frames.append(frame)
     capture.release()
+    try:
+        frames = list(video_frames(path))
+    except EvaluationError as error:
+        raise ValueError(str(error)) from error
     return frames, np.arange(len(frames)) / fps
 
 

@@ -8,9 +8,9 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import cv2
 
-from .offline import (Emitted, OfflineRun, open_video_writer, Progress, SideBySide,
-                      summary_lines, to_bgr8, ToolError, VIDEO_CODECS, write_outputs)
-from .settings import load_params_file, Settings
+from .offline import (Emitted, OfflineRun, open_video_writer, Progress, run_tool, SideBySide,
+                      to_bgr8, ToolError, VIDEO_CODECS)
+from .settings import Settings
 
 
 def stabilize_video(source: Path, destination: Path, settings: Optional[Settings] = None,
@@ -112,17 +112,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='write original | stabilized')
     parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
     args = parser.parse_args(argv)
-    try:
-        settings = load_params_file(args.params_file) if args.params_file else Settings()
-        report = stabilize_video(args.input, args.output, settings, args.side_by_side,
-                                 args.overwrite)
-    except (ToolError, ValueError) as error:
-        print(f'stabilize_video: error: {error}', file=sys.stderr)
-        return 1
-    write_outputs(report, args.report, args.plot)
-    print(f'stabilize_video: {args.input} -> {args.output}')
-    print('\n'.join('  ' + line for line in summary_lines(report)))
-    return 130 if report['interrupted'] else 0
+    return run_tool(
+        'stabilize_video', lambda settings: stabilize_video(
+            args.input, args.output, settings, args.side_by_side, args.overwrite),
+        args.params_file, args.report, args.plot,
+        lambda report: f'{args.input} -> {args.output}')
 
 
 if __name__ == '__main__':

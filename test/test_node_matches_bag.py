@@ -31,7 +31,9 @@ def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):
         node = harness.add_node(StabilizerNode(
             context=harness.context, namespace=harness.namespace,
             parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]
-            + [Parameter('flush_timeout', value=0.3)]))
+            # Long enough that a slow moment of a loaded machine cannot split the stream in
+            # two segments, which the bag tool, reading without a clock, never does.
+            + [Parameter('flush_timeout', value=2.0)]))
         images = harness.record(Image, 'image_stabilized')
         corrections = harness.record(TransformStamped, 'stabilizer/correction')
         publisher = harness.publisher(Image, 'image_raw')
