@@ -36,6 +36,22 @@ def _profile_path() -> Optional[Path]:
     return next((path for path in candidates if path.exists()), None)
 
 
+def node_command(namespace: str, *extra: str) -> List[str]:
+    """
+    Return the command line of a ``stabilizer_node`` in ``namespace``.
+
+    The installed executable is used when it sits beside this Python, the module otherwise.
+
+    :param namespace: the node's namespace (``-r __ns:=...``)
+    :param extra: further ``--ros-args`` arguments (``-p``, ``-r``, ``--params-file``)
+    :return: the command
+    """
+    script = Path(sys.executable).parent / 'stabilizer_node'
+    program = [str(script)] if script.exists() else [sys.executable, '-m',
+                                                     'stabilizer_ros.node']
+    return program + ['--ros-args', '-r', f'__ns:={namespace}', *extra]
+
+
 def camera_payloads(width: int, height: int) -> List[array.array]:
     """
     Render the camera processes' frames once, as ready ``Image.data`` buffers.
@@ -136,9 +152,8 @@ def run_case(size: str, fps: float, frames: int, profile: Optional[Path]) -> Dic
         common = ['--size', size, '--fps', str(fps), '--frames', str(frames),
                   '--namespace', namespace]
         module = [sys.executable, '-m', 'stabilizer_ros.node_benchmark']
-        node = subprocess.Popen([sys.executable, '-m', 'stabilizer_ros.node', '--ros-args',
-                                 '-r', f'__ns:={namespace}', '-p', 'flush_timeout:=2.0',
-                                 '--log-level', 'warn'], env=env)
+        node = subprocess.Popen(node_command(namespace, '-p', 'flush_timeout:=2.0',
+                                             '--log-level', 'warn'), env=env)
         sink = subprocess.Popen(module + ['--role', 'sink', '--output',
                                           f'{folder}/sink.json'] + common, env=env)
         camera = subprocess.Popen(module + ['--role', 'camera', '--output',

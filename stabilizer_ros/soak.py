@@ -39,6 +39,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .node_benchmark import node_command
+
 _WINDOW_AFTER = 11
 _FLUSH_TIMEOUT = 1.0
 _CALIBRATION_SECONDS = 10.0
@@ -46,22 +48,6 @@ _RECOVERY_SECONDS = 20.0
 _RSS_GROWTH_LIMIT = 5.0  # percent, first sample of a phase to its last
 _AGE_LIMIT = 1.0  # seconds beyond the window delay: output older than that is late
 _PUBLISH_DEPTH = 10
-
-
-def node_command(namespace: str, *extra: str) -> List[str]:
-    """
-    Return the command line of a ``stabilizer_node`` in ``namespace``.
-
-    The installed executable is used when it sits beside this Python, the module otherwise.
-
-    :param namespace: the node's namespace (``-r __ns:=...``)
-    :param extra: further ``--ros-args`` arguments (``-p``, ``-r``, ``--params-file``)
-    :return: the command
-    """
-    script = Path(sys.executable).parent / 'stabilizer_node'
-    program = [str(script)] if script.exists() else [sys.executable, '-m',
-                                                     'stabilizer_ros.node']
-    return program + ['--ros-args', '-r', f'__ns:={namespace}', *extra]
 
 
 def rss_mib(pid: int) -> float:

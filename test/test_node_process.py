@@ -4,7 +4,6 @@ import os
 from pathlib import Path
 import signal
 import subprocess
-import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
@@ -14,17 +13,9 @@ from rostools import image_message, private_domain_id, RosHarness, wait_until
 from sensor_msgs.msg import Image
 from stabilizer_ros import conversions
 from stabilizer_ros.core.synthetic import ShakySequence
+from stabilizer_ros.node_benchmark import node_command
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def node_command(namespace: str, *extra: str) -> list:
-    """Return the command line of the installed executable (or its module) in a namespace."""
-    script = Path(sys.executable).parent / 'stabilizer_node'
-    program = [str(script)] if script.exists() else [sys.executable, '-m',
-                                                     'stabilizer_ros.node']
-    return program + ['--ros-args', '-r', f'__ns:={namespace}', '--params-file',
-                      str(ROOT / 'config' / 'stabilizer.yaml'), *extra]
 
 
 @pytest.fixture
@@ -46,7 +37,9 @@ def call(harness: RosHarness, client, request):
 def test_process_serves_parameters_and_flushes_on_sigint(harness):
     """Frames flow between processes, parameters change over the service, SIGINT flushes."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
-    process = subprocess.Popen(node_command(harness.namespace, '-p', 'flush_timeout:=30.0'),
+    process = subprocess.Popen(node_command(harness.namespace, '--params-file',
+                                            str(ROOT / 'config' / 'stabilizer.yaml'),
+                                            '-p', 'flush_timeout:=30.0'),
                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                text=True)
     try:
