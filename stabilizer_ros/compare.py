@@ -39,7 +39,7 @@ import numpy as np
 from .core import metrics, Stabilizer, StabilizerConfig
 from .core.geometry import image_center, Motion
 from .core.synthetic import ShakySequence
-from .evaluate import evaluate, EvaluationError, read_video
+from .evaluate import evaluate, EvaluationError, json_ready, read_video
 from .offline import open_video_writer, ToolError
 
 OURS, PAPER, VIDSTAB_FFMPEG, DESHAKE, VIDSTAB_PY = (
@@ -584,14 +584,6 @@ def write_chart(report: Dict[str, Any], path: Path, region: float) -> None:
     pyplot.close(figure)
 
 
-def _json_ready(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {key: _json_ready(item) for key, item in value.items()}
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    return value
-
-
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """
     Compare the stabilizers on the clips and write the table, JSON and chart.
@@ -650,7 +642,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               f'{"met" if goal["itf_goal_met"] else "MISSED"})')
     for tool, reason in comparison.skipped.items():
         print(f'skipped {tool}: {reason}')
-    (args.out / 'compare.json').write_text(json.dumps(_json_ready(
+    (args.out / 'compare.json').write_text(json.dumps(json_ready(
         {'region': args.region, 'clips': report, 'goals': reached,
          'skipped': comparison.skipped}), indent=1))
     write_chart(report, args.out / 'compare.png', args.region)

@@ -225,10 +225,16 @@ def format_table(results: Dict[str, Dict[str, float]], counts: Dict[str, int],
     return lines
 
 
-def _json_ready(results: Dict[str, Dict[str, float]]) -> Dict[str, Dict[str, Any]]:
-    """Replace NaN, which JSON lacks, by null."""
-    return {name: {key: None if math.isnan(value) else value for key, value in values.items()}
-            for name, values in results.items()}
+def json_ready(value: Any) -> Any:
+    """
+    Replace NaN, which JSON lacks, by null, in nested dicts of results.
+
+    :param value: a number, or a dict of them (nested to any depth)
+    :return: the same with every NaN float replaced by None
+    """
+    if isinstance(value, dict):
+        return {key: json_ready(item) for key, item in value.items()}
+    return None if isinstance(value, float) and math.isnan(value) else value
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -264,7 +270,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'  warning: {counts["frames_original"]} original frames against '
               f'{counts["frames_stabilized"]} stabilized ones', file=sys.stderr)
     if args.json is not None:
-        args.json.write_text(json.dumps(_json_ready(results), indent=2) + '\n')
+        args.json.write_text(json.dumps(json_ready(results), indent=2) + '\n')
     return 0
 
 
