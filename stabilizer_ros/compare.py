@@ -110,9 +110,8 @@ def generated_clip(folder: Path, frames: int, width: int = 1280, height: int = 7
     name = f'generated_{width}x{height}'
     path = folder / f'{name}.mkv'
     writer = open_video_writer(path, sequence.fps, (width, height))
-    images = [sequence.frame(index) for index in range(frames)]
-    for image in images:
-        writer.write(image)
+    for index in range(frames):
+        writer.write(sequence.frame(index))
     writer.release()
     decoded = list(read_video(path))  # what every tool sees: the file, decoded
     return Clip(name, path, decoded, sequence.fps, sequence)
