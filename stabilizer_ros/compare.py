@@ -39,7 +39,8 @@ import numpy as np
 from .core import metrics, Stabilizer, StabilizerConfig
 from .core.geometry import image_center, Motion
 from .core.synthetic import ShakySequence
-from .evaluate import evaluate, EvaluationError, json_ready, read_video
+from .evaluate import (EvaluationError, json_ready, read_video, read_video_file,
+                       StreamMeter)
 from .offline import open_video_writer, ToolError
 
 OURS, PAPER, VIDSTAB_FFMPEG, DESHAKE, VIDSTAB_PY = (
@@ -125,11 +126,8 @@ def video_clip(path: Path) -> Clip:
     :return: the clip
     :raises ToolError: when OpenCV reads no frame of it
     """
-    capture = cv2.VideoCapture(str(path))
-    fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
-    capture.release()
     try:
-        frames = list(read_video(path)) if path.is_file() else []
+        frames, fps = read_video_file(path) if path.is_file() else ([], 0.0)
     except EvaluationError:
         frames = []
     if not frames:
@@ -341,14 +339,21 @@ def score(clip: Clip, result: Result, outputs: List[np.ndarray], region: float) 
     """
     Fill in a result's metrics from its output frames.
 
+    The input's own metrics are the same for every tool, so only the output stream and the
+    (input, output) pairs are scored here (:func:`input_values` scores the input once).
+
     :param clip: the clip (input frames and truth)
     :param result: the result to fill in
     :param outputs: the tool's output frames, one per input frame
     :param region: central region of the central ITF
     """
-    cropping = metrics.CroppingMeter()
-    values, _ = evaluate(enumerate(clip.frames), enumerate(outputs), region, cropping)
-    result.values = dict(values['stabilized'])
+    stream, cropping = StreamMeter(region), metrics.CroppingMeter()
+    for index, output in enumerate(outputs):
+        stream.add(output)
+        if index < len(clip.frames):
+            cropping.add(clip.frames[index], output)
+    result.values = {**stream.values(), 'cropping_ratio': cropping.cropping_ratio,
+                     'distortion': cropping.distortion}
     if clip.truth is not None:
         result.values['jitter_attenuation'] = jitter_attenuation(clip, cropping)
 
@@ -361,8 +366,10 @@ def input_values(clip: Clip, region: float) -> Dict[str, float]:
     :param region: central region of the central ITF
     :return: the metrics
     """
-    values, _ = evaluate(enumerate(clip.frames), iter(()), region)
-    return dict(values['original'])
+    stream = StreamMeter(region)
+    for frame in clip.frames:
+        stream.add(frame)
+    return stream.values()
 
 
 def jitter_attenuation(clip: Clip, cropping: metrics.CroppingMeter) -> float:

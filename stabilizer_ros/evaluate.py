@@ -81,6 +81,20 @@ def read_video(path: Path) -> Iterator[np.ndarray]:
         capture.release()
 
 
+def read_video_file(path: Path) -> Tuple[List[np.ndarray], float]:
+    """
+    Read every frame of a video file into memory, with its frame rate.
+
+    :param path: any file OpenCV's video reader opens
+    :return: the frames and the frame rate (30 fps when the file does not say)
+    :raises EvaluationError: when the file cannot be opened as a video
+    """
+    capture = cv2.VideoCapture(str(path))
+    fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
+    capture.release()
+    return list(read_video(path)), fps
+
+
 def read_bag(path: Path, topic: str) -> Iterator[Keyed]:
     """
     Yield the images of one bag topic with their header stamps, in bag order.
@@ -127,8 +141,8 @@ def read_source(text: str, by_stamp: bool) -> Iterator[Keyed]:
         yield from enumerate(image for _, image in read_bag(path, topic))
 
 
-class _StreamMeter:
-    """The no-reference metrics of one stream."""
+class StreamMeter:
+    """The no-reference metrics of one stream: ITF, central ITF, stability."""
 
     def __init__(self, region: float) -> None:
         self.full = metrics.ItfMeter()
@@ -146,9 +160,8 @@ class _StreamMeter:
                 'stability_translation': translation, 'stability_rotation': rotation}
 
 
-def evaluate(original: Iterable[Keyed], stabilized: Iterable[Keyed], region: float = 0.8,
-             cropping: Optional[metrics.CroppingMeter] = None
-             ) -> Tuple[Dict[str, Dict[str, float]], Dict[str, int]]:
+def evaluate(original: Iterable[Keyed], stabilized: Iterable[Keyed],
+             region: float = 0.8) -> Tuple[Dict[str, Dict[str, float]], Dict[str, int]]:
     """
     Score two keyed frame streams; frames with equal keys are an (input, output) pair.
 
@@ -158,13 +171,11 @@ def evaluate(original: Iterable[Keyed], stabilized: Iterable[Keyed], region: flo
     :param original: ``(key, image)`` of the input video, keys increasing
     :param stabilized: ``(key, image)`` of the stabilized video, keys increasing
     :param region: fraction of width and height, centred, of the central ITF
-    :param cropping: the meter of the pairs (a new one by default), for a caller that wants
-        each pair's ``output_from_input`` homography
     :return: the metrics, ``{'original': {...}, 'stabilized': {...}}`` (NaN where undefined),
         and counts: frames of each, pairs, pairs and steps whose homography fit failed
     """
-    streams = {'original': _StreamMeter(region), 'stabilized': _StreamMeter(region)}
-    cropping = metrics.CroppingMeter() if cropping is None else cropping
+    streams = {'original': StreamMeter(region), 'stabilized': StreamMeter(region)}
+    cropping = metrics.CroppingMeter()
     frames = {'original': 0, 'stabilized': 0}
     sources = {'original': iter(original), 'stabilized': iter(stabilized)}
     current = {name: next(source, None) for name, source in sources.items()}

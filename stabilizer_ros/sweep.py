@@ -24,14 +24,13 @@ import sys
 import time
 from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
-import cv2
 import numpy as np
 
 from .core import metrics, Motion, Stabilizer, StabilizerConfig
 from .core.compensation import Compensator
 from .core.intention import intention_at
 from .core.synthetic import ShakySequence
-from .evaluate import EvaluationError, read_video as video_frames
+from .evaluate import EvaluationError, read_video_file
 
 CSV_COLUMNS = ('window', 'itf') + tuple(f'rmse_{name}' for name in metrics.PARAMETERS)
 UNITS = {'scale': 'ratio', 'theta': 'rad', 'tx': 'px', 'ty': 'px'}
@@ -299,11 +298,8 @@ def read_video(path: Path) -> Tuple[List[np.ndarray], np.ndarray]:
     :return: the frames and their stamps (seconds; 30 fps when the file does not say)
     :raises ValueError: when the file cannot be read
     """
-    capture = cv2.VideoCapture(str(path))
-    fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
-    capture.release()
     try:
-        frames = list(video_frames(path))
+        frames, fps = read_video_file(path)
     except EvaluationError as error:
         raise ValueError(str(error)) from error
     return frames, np.arange(len(frames)) / fps
