@@ -246,10 +246,18 @@ class _Monitor:
         """Tell whether every output subscription has found its node."""
         return all(sub.get_publisher_count() > 0 for sub in self._subscriptions)
 
-    def snapshot(self, camera: _Camera) -> Tuple[Dict[str, str], int, List[Tuple[int, float]]]:
-        """Return a camera's latest diagnostics, its received count and the received list."""
+    def snapshot(self, camera: _Camera,
+                 since: int) -> Tuple[Dict[str, str], int, List[Tuple[int, float]]]:
+        """
+        Return a camera's latest diagnostics, its received count, and what it received lately.
+
+        :param camera: the camera
+        :param since: how many received frames the caller has seen already
+        :return: diagnostics, count, the ``(stamp ns, wall time)`` of frames ``since`` onwards
+        """
         with self._lock:
-            return dict(camera.diagnostics), len(camera.received), list(camera.received)
+            return (dict(camera.diagnostics), len(camera.received),
+                    camera.received[since:])
 
     def close(self) -> None:
         """Stop spinning and shut the context down."""
@@ -272,9 +280,8 @@ def _sample(monitor: _Monitor, started: float, interval: float,
     rows = []
     now = time.time()
     for camera in monitor.cameras:
-        values, count, received = monitor.snapshot(camera)
-        recent = [wall - stamp / 1e9 for stamp, wall in received[last_received.get(
-            camera.index, 0):]]
+        values, count, received = monitor.snapshot(camera, last_received.get(camera.index, 0))
+        recent = [wall - stamp / 1e9 for stamp, wall in received]
         last_received[camera.index] = count
         sample = {
             't': time.monotonic() - started, 'rss_mib': camera.node.rss_mib(),
@@ -326,7 +333,8 @@ def _drain(monitor: _Monitor, timeout: float = 60.0) -> None:
     deadline = time.monotonic() + timeout
     stable_since, last = time.monotonic(), None
     while time.monotonic() < deadline:
-        state = [monitor.snapshot(camera)[:2] for camera in monitor.cameras]
+        state = [monitor.snapshot(camera, len(camera.received))[:2]
+                 for camera in monitor.cameras]
         counts = [(values.get('frames_in'), values.get('frames_out'), count)
                   for values, count in state]
         if counts != last:
