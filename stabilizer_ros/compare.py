@@ -13,9 +13,9 @@ and as a bar chart.
 
 Timing. This package is timed around ``push``/``flush`` on frames decoded beforehand, with one
 OpenCV thread. ffmpeg runs with its default threads to a null sink; the time of a decode-only
-run of the same file is taken off. ``vidstab`` is timed around ``VidStab.stabilize`` less a
-decode-only and an encode-only pass in its own process. CPU seconds are reported beside wall
-seconds, since ffmpeg may use both cores.
+run of the same file is taken off (each run timed three times, the median kept). ``vidstab``
+is timed around ``VidStab.stabilize`` less a decode-only and an encode-only pass in its own
+process. CPU seconds are reported beside wall seconds, since ffmpeg may use both cores.
 """
 
 import argparse
@@ -50,6 +50,7 @@ TOOLS = (OURS, PAPER, VIDSTAB_FFMPEG, DESHAKE, VIDSTAB_PY)
 PAPER_SETTINGS = {'estimation.scale': 1.0, 'compensation.border': 'black',
                   'compensation.zoom': 1.0}
 SMOOTHING = 11  # frames each side, as the paper's window
+FFMPEG_REPEATS = 3  # a short clip's pass less its decode is small: take a median
 VIDSTAB_PY_WINDOW = 2 * SMOOTHING + 1
 VIDSTAB_VENV_HINT = ('python3 -m venv .venv-vidstab && .venv-vidstab/bin/pip install vidstab '
                      "'numpy<2' 'opencv-python-headless<4.11'")
@@ -229,16 +230,20 @@ class Ffmpeg:
 
         :param clip: the clip
         :param graph: ``-vf`` filter graph, None to only decode
-        :return: wall and CPU seconds
+        :return: wall and CPU seconds, each the median of ``FFMPEG_REPEATS`` runs
         :raises ToolError: when ffmpeg fails
         """
-        cpu, start = _children_cpu(), time.perf_counter()
-        run = subprocess.run(self._command(clip, graph, '-f', 'null', '-'),
-                             capture_output=True, text=True, check=False)
-        seconds = time.perf_counter() - start
-        if run.returncode != 0:
-            raise ToolError(f'ffmpeg failed on {clip.name} ({graph}): {run.stderr.strip()}')
-        return seconds, _children_cpu() - cpu
+        walls, cpus = [], []
+        for _ in range(FFMPEG_REPEATS):
+            cpu, start = _children_cpu(), time.perf_counter()
+            run = subprocess.run(self._command(clip, graph, '-f', 'null', '-'),
+                                 capture_output=True, text=True, check=False)
+            walls.append(time.perf_counter() - start)
+            cpus.append(_children_cpu() - cpu)
+            if run.returncode != 0:
+                raise ToolError(f'ffmpeg failed on {clip.name} ({graph}): '
+                                f'{run.stderr.strip()}')
+        return statistics.median(walls), statistics.median(cpus)
 
     def frames(self, clip: Clip, graph: str) -> List[np.ndarray]:
         """
