@@ -647,7 +647,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     for name, goal in reached.items():
         print(f'{name}: {OURS} {goal["fps_ratio"]:.1f}x the frames/s of {VIDSTAB_FFMPEG} '
               f'(goal 4x: {"met" if goal["fps_goal_met"] else "MISSED"}; '
-              f'{goal["cpu_ratio"]:.1f}x less CPU), ITF central '
+              f'CPU time ratio {goal["cpu_ratio"]:.1f}x), ITF central '
               f'{goal["itf_central_gain_db"]:+.2f} dB (goal '
               f'{"+2 dB" if name.startswith("generated") else ">= 0"}: '
               f'{"met" if goal["itf_goal_met"] else "MISSED"})')
