@@ -77,16 +77,51 @@ def load_params_file(path: Union[str, Path]) -> Settings:
 
     :param path: the YAML file
     :return: the validated settings
-    :raises ValueError: when the file has no section for the node, or a bad value or name
+    :raises ValueError: when the file is missing, is not YAML, has no section for the node, or
+        holds a bad value or name
     """
-    document = yaml.safe_load(Path(path).read_text()) or {}
+    document = read_params_document(path)
     for key in (NODE_NAME, '/' + NODE_NAME, '/**'):
         section = document.get(key)
         if isinstance(section, dict) and 'ros__parameters' in section:
-            values = _flatten('', section['ros__parameters'] or {})
+            parameters = section['ros__parameters'] or {}
+            if not isinstance(parameters, dict):
+                raise ValueError(f'{path}: {key}: ros__parameters must map names to values, '
+                                 f'not be a {type(parameters).__name__}')
+            values = _flatten('', parameters)
             values = {k: v for k, v in values.items() if not k.startswith('qos_overrides.')}
             return Settings().with_values(values)
     raise ValueError(f'{path} has no "{NODE_NAME}:" (or "/**:") section with ros__parameters')
+
+
+def read_params_document(path: Union[str, Path]) -> Dict[str, Any]:
+    """
+    Read a ROS 2 parameters file as YAML and check that it is a mapping of node names.
+
+    :param path: the YAML file
+    :return: the document (empty when the file is)
+    :raises ValueError: when the file is missing or unreadable, is not YAML, or is not a
+        mapping, each said in one line
+    """
+    try:
+        text = Path(path).read_text()
+    except FileNotFoundError:
+        raise ValueError(f'no such file: {path}') from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ValueError(f'cannot read the parameters file {path}: {error}') from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, 'problem_mark', None)
+        where = f' at line {mark.line + 1}' if mark is not None else ''
+        problem = getattr(error, 'problem', None) or str(error).splitlines()[0]
+        raise ValueError(f'{path} is not valid YAML{where}: {problem}') from None
+    if document is None:
+        return {}
+    if not isinstance(document, dict):
+        raise ValueError(f'{path} holds a YAML {type(document).__name__}, not a parameters '
+                         f'file: it must map "{NODE_NAME}:" (or "/**:") to ros__parameters')
+    return document
 
 
 def _flatten(prefix: str, values: Mapping[str, Any]) -> Dict[str, Any]:
