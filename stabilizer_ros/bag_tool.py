@@ -18,11 +18,12 @@ import threading
 from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
-from rosbags.convert import convert
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.convert import convert, ConverterError
+from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
 from . import conversions
+from .cli import BAG_METADATA, bag_problem, check_paths, first_line, output_problem
 from .messages import frame_messages, MessageClasses, MOTION_TOPICS
 from .offline import Emitted, OfflineRun, Progress, run_tool, SideBySide, ToolError
 from .settings import NODE_NAME, Settings
@@ -206,15 +207,23 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
     :param overwrite: replace an existing destination
     :param progress_stream: where the progress bar goes (shown only on a terminal)
     :return: the report (see :meth:`stabilizer_ros.offline.OfflineRun.report`)
-    :raises ToolError: on a missing input, an existing output or a bad topic choice
+    :raises ToolError: on a missing input or one that is not a bag, an output that is, holds
+        or lies in the input, an existing output, or a bad topic choice
     """
-    if not source.exists():
-        raise ToolError(f'{source} does not exist')
+    problem = (bag_problem(source, 'for a video file use stabilize_video') or
+               output_problem(destination, [source], folder_output=True) or
+               (output_problem(video, [source]) if video is not None else None))
+    if problem is not None:
+        raise ToolError(problem)
     if destination.exists() and not overwrite:
         raise ToolError(f'{destination} exists; pass --overwrite to replace it')
+    if destination.is_dir() and any(destination.iterdir()) and \
+            not (destination / BAG_METADATA).is_file():
+        raise ToolError(f'{destination} is a folder that is not a bag (no {BAG_METADATA}); '
+                        '--overwrite replaces only a bag: give a new folder')
     with tempfile.TemporaryDirectory() as scratch:
         folder = _as_ros2(source, Path(scratch))
-        with Reader(folder) as reader:
+        with _open_bag(folder, source) as reader:
             chosen, msgtype = pick_topic(reader.connections, topic)
             if destination.is_dir():
                 shutil.rmtree(destination)
@@ -262,13 +271,33 @@ def _stop_on_sigint(job: BagStabilizer) -> Iterator[None]:
 
 def _as_ros2(source: Path, scratch: Path) -> Path:
     """Return a ROS 2 bag folder for the source, converting a ROS 1 bag into scratch."""
-    if source.suffix != '.bag':
+    if source.suffix != '.bag' or source.is_dir():
         return source
     converted = scratch / 'converted'
-    convert(srcs=[source], dst=converted, dst_storage='sqlite3', dst_version=9, compress=None,
-            compress_mode='file', default_typestore=None, typestore=TYPESTORE,
-            exclude_topics=[], include_topics=[], exclude_msgtypes=[], include_msgtypes=[])
+    try:
+        convert(srcs=[source], dst=converted, dst_storage='sqlite3', dst_version=9,
+                compress=None, compress_mode='file', default_typestore=None,
+                typestore=TYPESTORE, exclude_topics=[], include_topics=[], exclude_msgtypes=[],
+                include_msgtypes=[])
+    except ConverterError as error:
+        raise ToolError(f'{source} cannot be read as a ROS 1 bag ({first_line(error)}); give '
+                        'a ROS 1 .bag file or a ROS 2 bag folder') from None
     return converted
+
+
+@contextmanager
+def _open_bag(folder: Path, source: Path) -> Iterator[Reader]:
+    """Open a ROS 2 bag, telling a broken one in one line."""
+    try:
+        reader = Reader(folder)
+        reader.open()
+    except (ReaderError, OSError, ValueError, KeyError) as error:
+        raise ToolError(f'{source} cannot be read as a ROS 2 bag ({first_line(error)}); give '
+                        'a folder ros2 bag record wrote, or a ROS 1 .bag file') from None
+    try:
+        yield reader
+    finally:
+        reader.close()
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -276,7 +305,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     Run ``stabilize_bag``.
 
     :param argv: command-line arguments (``sys.argv[1:]`` by default)
-    :return: 0 when done, 1 on bad input, 130 when interrupted
+    :return: 0 when done, 1 on bad input, 2 on a usage mistake, 130 when interrupted
     """
     parser = argparse.ArgumentParser(prog='stabilize_bag', description=__doc__.strip()
                                      .splitlines()[0])
@@ -290,6 +319,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--video', type=Path, help='write original | stabilized video here')
     parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
     args = parser.parse_args(argv)
+    check_paths(parser, {'output': args.output, '--report': args.report, '--plot': args.plot,
+                         '--video': args.video}, [args.input, args.params_file],
+                folder_outputs=['output'])
     return run_tool(
         'stabilize_bag', lambda settings: stabilize_bag(
             args.input, args.output, args.topic, settings, args.storage, args.video,

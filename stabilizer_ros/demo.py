@@ -11,7 +11,6 @@ summary table adds the scores only ground truth allows.
 import argparse
 from collections import Counter
 from pathlib import Path
-import shutil
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -19,12 +18,16 @@ import cv2
 from rosbags.rosbag2 import StoragePlugin, Writer
 
 from .bag_tool import stabilize_bag, TYPESTORE
+from .cli import format_size, size_type
 from .core import metrics, Motion
 from .core.synthetic import Drop, FreezeBurst, ShakySequence
 from .offline import summary_lines, write_outputs
 
 TOPIC = '/camera/image_raw'
 DEFAULT_FOLDER = Path('stabilizer_demo_output')
+MARKER = '.stabilizer_demo'  # in every folder the demo wrote; lists what it wrote there
+WRITTEN = ('flight_bag', 'stabilized_bag', 'report.json', 'trajectory.png',
+           'side_by_side.mp4')
 
 
 def demo_sequence(width: int = 640, height: int = 480, frames: int = 240,
@@ -100,6 +103,62 @@ def truth_lines(sequence: ShakySequence, report: Dict[str, Any]) -> List[str]:
     ]
 
 
+def prepare_folder(folder: Path) -> None:
+    """
+    Make the output folder ready, deleting nothing the demo did not write.
+
+    A missing folder is created; an empty one is used. A folder holding the demo's marker file
+    is a previous demo output: the files the marker lists, and only those, are removed (and
+    the sub-folders they leave empty). Any other folder is refused.
+
+    :param folder: the ``--out`` folder
+    :raises ValueError: when the folder is a file, or holds something the demo did not write
+    """
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f'{folder} is a file, not a folder: give a new or empty folder')
+    folder.mkdir(parents=True, exist_ok=True)
+    marker = folder / MARKER
+    if not marker.is_file():
+        if any(folder.iterdir()):
+            raise ValueError(f'{folder} is not empty and is not a previous demo output (it '
+                             f'has no {MARKER}); the demo deletes nothing it did not write: '
+                             'give a new or empty folder with --out')
+        return
+    emptied = set()
+    for line in marker.read_text().splitlines():
+        relative = Path(line.strip())
+        if not line.strip() or relative.is_absolute() or '..' in relative.parts or \
+                relative.parts[0] not in WRITTEN:
+            continue
+        path = folder / relative
+        if path.is_file() and not path.is_symlink():
+            path.unlink()
+            emptied.update(folder.joinpath(*relative.parts[:end])
+                           for end in range(1, len(relative.parts)))
+    for parent in sorted(emptied, key=lambda item: len(item.parts), reverse=True):
+        if parent.is_dir() and not parent.is_symlink() and not any(parent.iterdir()):
+            parent.rmdir()
+    left = [name for name in WRITTEN if (folder / name).exists() or (folder / name).is_symlink()]
+    if left:
+        raise ValueError(f'{folder / left[0]} holds what the demo did not write (not listed in '
+                         f'{folder / MARKER}): move it away or give another folder')
+    marker.unlink()
+
+
+def record_written(folder: Path) -> None:
+    """
+    Write the marker: every file the demo wrote in the folder, one relative path a line.
+
+    :param folder: the ``--out`` folder
+    """
+    paths = []
+    for name in WRITTEN:
+        path = folder / name
+        paths.extend(sorted(item for item in path.rglob('*') if item.is_file())
+                     if path.is_dir() else [path] if path.is_file() else [])
+    (folder / MARKER).write_text(''.join(f'{path.relative_to(folder)}\n' for path in paths))
+
+
 def _counts(counter: Counter) -> str:
     return ', '.join(f'{reason} {count}' for reason, count in sorted(counter.items())) or 'none'
 
@@ -113,24 +172,31 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     """
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
     parser.add_argument('--frames', type=int, default=240, help='sequence length (>= 40)')
-    parser.add_argument('--size', default='640x480', help='WIDTHxHEIGHT')
+    parser.add_argument('--size', type=size_type(), default=(640, 480),
+                        help='WIDTHxHEIGHT (default 640x480)')
     parser.add_argument('--seed', type=int, default=7, help='random seed of the sequence')
     parser.add_argument('--out', type=Path, default=DEFAULT_FOLDER,
-                        help='folder for the bags, report, plot and video (replaced)')
+                        help='folder for the bags, report, plot and video: new, empty or '
+                        'a previous demo output, whose files only are replaced')
     args = parser.parse_args(argv)
     if args.frames < 40:
         parser.error('--frames must be at least 40, to hold the injected freezes')
-    width, height = (int(v) for v in args.size.lower().split('x'))
+    width, height = args.size
+    try:
+        prepare_folder(args.out)
+    except (ValueError, OSError) as error:
+        parser.error(f'--out: {error}')
     cv2.setNumThreads(1)
     sequence = demo_sequence(width, height, args.frames, args.seed)
-    if args.out.exists():
-        shutil.rmtree(args.out)
-    args.out.mkdir(parents=True)
-    write_bag(sequence, args.out / 'flight_bag')
-    report = stabilize_bag(args.out / 'flight_bag', args.out / 'stabilized_bag', TOPIC,
-                           video=args.out / 'side_by_side.mp4')
-    write_outputs(report, args.out / 'report.json', args.out / 'trajectory.png')
-    print(f'stabilizer_ros demo: generated {width}x{height} shaky drone-like flight, '
+    (args.out / MARKER).write_text('')
+    try:
+        write_bag(sequence, args.out / 'flight_bag')
+        report = stabilize_bag(args.out / 'flight_bag', args.out / 'stabilized_bag', TOPIC,
+                               video=args.out / 'side_by_side.mp4')
+        write_outputs(report, args.out / 'report.json', args.out / 'trajectory.png')
+    finally:
+        record_written(args.out)
+    print(f'stabilizer_ros demo: generated {format_size(args.size)} shaky drone-like flight, '
           f'{len(sequence)} frames at {sequence.fps:g} fps, seed {args.seed}, recorded as '
           f'{args.out / "flight_bag"} and stabilized with stabilize_bag')
     for line in summary_lines(report) + truth_lines(sequence, report):

@@ -8,6 +8,7 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import cv2
 
+from .cli import check_paths, input_problem, output_problem
 from .offline import (Emitted, OfflineRun, open_video_writer, Progress, run_tool, SideBySide,
                       to_bgr8, ToolError, VIDEO_CODECS)
 from .settings import Settings
@@ -28,8 +29,12 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
     :param overwrite: replace an existing destination
     :param progress_stream: where the progress bar goes (shown only on a terminal)
     :return: the report (see :meth:`stabilizer_ros.offline.OfflineRun.report`)
-    :raises ToolError: when the input cannot be read or the output exists
+    :raises ToolError: when the input is missing or cannot be read, or the output is the
+        input, lies in a missing folder or exists
     """
+    problem = input_problem(source) or output_problem(destination, [source])
+    if problem is not None:
+        raise ToolError(problem)
     if destination.exists() and not overwrite:
         raise ToolError(f'{destination} exists; pass --overwrite to replace it')
     if destination.suffix.lower() not in VIDEO_CODECS:
@@ -37,7 +42,8 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
                         f'{", ".join(sorted(VIDEO_CODECS))}')
     capture = cv2.VideoCapture(str(source))
     if not capture.isOpened():
-        raise ToolError(f'{source}: OpenCV cannot read this video')
+        raise ToolError(f'{source}: OpenCV cannot read this video (not a video file, or '
+                        'a codec this OpenCV lacks)')
     fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
     total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
     run = OfflineRun((settings or Settings()).core, keep_originals=side_by_side)
@@ -99,7 +105,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     Run ``stabilize_video``.
 
     :param argv: command-line arguments (``sys.argv[1:]`` by default)
-    :return: 0 when done, 1 on bad input, 130 when interrupted
+    :return: 0 when done, 1 on bad input, 2 on a usage mistake, 130 when interrupted
     """
     parser = argparse.ArgumentParser(prog='stabilize_video', description=__doc__.strip()
                                      .splitlines()[0].split(': ', 1)[1])
@@ -112,6 +118,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='write original | stabilized')
     parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
     args = parser.parse_args(argv)
+    check_paths(parser, {'output': args.output, '--report': args.report, '--plot': args.plot},
+                [args.input, args.params_file])
     return run_tool(
         'stabilize_video', lambda settings: stabilize_video(
             args.input, args.output, settings, args.side_by_side, args.overwrite),

@@ -148,7 +148,7 @@ def test_corrupt_messages_are_skipped_and_counted(tmp_path, sequence):
 def test_bad_choices_are_clear_errors(tmp_path, sequence):
     """Missing input, missing topic, a non-image topic, two image topics, existing output."""
     write_ros2_bag(tmp_path / 'in', list(sequence)[:3])
-    with pytest.raises(ToolError, match='does not exist'):
+    with pytest.raises(ToolError, match='no such file'):
         bag_tool.stabilize_bag(tmp_path / 'nothing', tmp_path / 'out')
     with pytest.raises(ToolError, match=r'not in the bag.*/cam/image_raw \(Image\)'):
         bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'out', topic='/missing')
