@@ -19,9 +19,10 @@ from typing import Any, Dict, Iterable, Iterator, List, Optional, Sequence, Tupl
 
 import cv2
 import numpy as np
-from rosbags.highlevel import AnyReader
+from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.typesys import get_typestore, Stores
 
+from .cli import bag_problem, check_paths, first_line, INTERRUPTED
 from .conversions import compressed_to_array, image_to_array
 from .core import metrics
 
@@ -57,7 +58,7 @@ def parse_source(text: str) -> Tuple[Path, Optional[str]]:
             return Path(text[:index]), topic
     if path.exists():
         raise EvaluationError(f'{text} is a bag: name its image topic as {text}:TOPIC')
-    raise EvaluationError(f'{text} does not exist (a video file, or BAG:TOPIC)')
+    raise EvaluationError(f'no such file: {text} (give a video file, or BAG:TOPIC)')
 
 
 def read_video(path: Path) -> Iterator[np.ndarray]:
@@ -102,11 +103,21 @@ def read_bag(path: Path, topic: str) -> Iterator[Keyed]:
     :param path: a ROS 1 ``.bag`` file, or a ROS 2 bag directory (or its ``.db3``/``.mcap``)
     :param topic: an Image or CompressedImage topic (the leading ``/`` may be left out)
     :return: an iterator of ``(stamp in ns, image)``
-    :raises EvaluationError: when the topic is missing or holds no images
+    :raises EvaluationError: when the path is not a readable bag, or the topic is missing or
+        holds no images
     """
     if path.is_file() and path.suffix in BAG_SUFFIXES[1:]:
         path = path.parent
-    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+    problem = bag_problem(path, 'a video file is named without :TOPIC')
+    if problem is not None:
+        raise EvaluationError(problem)
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except (AnyReaderError, OSError, ValueError, KeyError) as error:
+        raise EvaluationError(f'{path} cannot be read as a bag ({first_line(error)}); give a '
+                              'ROS 1 .bag file or a ROS 2 bag folder') from None
+    try:
         connections = [c for c in reader.connections
                        if c.topic.lstrip('/') == topic.lstrip('/')]
         images = [c for c in connections if c.msgtype in (IMAGE_TYPE, COMPRESSED_TYPE)]
@@ -122,6 +133,8 @@ def read_bag(path: Path, topic: str) -> Iterator[Keyed]:
                 else compressed_to_array(msg)
             yield int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec), \
                 image
+    finally:
+        reader.close()
 
 
 def read_source(text: str, by_stamp: bool) -> Iterator[Keyed]:
@@ -172,7 +185,8 @@ def evaluate(original: Iterable[Keyed], stabilized: Iterable[Keyed],
     :param stabilized: ``(key, image)`` of the stabilized video, keys increasing
     :param region: fraction of width and height, centred, of the central ITF
     :return: the metrics, ``{'original': {...}, 'stabilized': {...}}`` (NaN where undefined),
-        and counts: frames of each, pairs, pairs and steps whose homography fit failed
+        and counts: frames of each, pairs, pairs and steps whose homography fit failed, and
+        ``interrupted`` (1 when Ctrl-C stopped the reading: the metrics cover the frames read)
     """
     streams = {'original': StreamMeter(region), 'stabilized': StreamMeter(region)}
     cropping = metrics.CroppingMeter()
@@ -187,21 +201,26 @@ def evaluate(original: Iterable[Keyed], stabilized: Iterable[Keyed],
         current[name] = next(sources[name], None)
         return image
 
-    while current['original'] is not None or current['stabilized'] is not None:
-        first, second = current['original'], current['stabilized']
-        if second is None or (first is not None and first[0] < second[0]):
-            advance('original')
-        elif first is None or second[0] < first[0]:
-            advance('stabilized')
-        else:
-            cropping.add(advance('original'), advance('stabilized'))
+    interrupted = False
+    try:
+        while current['original'] is not None or current['stabilized'] is not None:
+            first, second = current['original'], current['stabilized']
+            if second is None or (first is not None and first[0] < second[0]):
+                advance('original')
+            elif first is None or second[0] < first[0]:
+                advance('stabilized')
+            else:
+                cropping.add(advance('original'), advance('stabilized'))
+    except KeyboardInterrupt:
+        interrupted = True
     results = {name: meter.values() for name, meter in streams.items()}
     results['stabilized'].update(cropping_ratio=cropping.cropping_ratio,
                                  distortion=cropping.distortion)
     counts = {'frames_original': frames['original'], 'frames_stabilized': frames['stabilized'],
               'pairs': cropping.pairs + cropping.failed, 'failed_pairs': cropping.failed,
               'failed_steps_original': streams['original'].stability.failed,
-              'failed_steps_stabilized': streams['stabilized'].stability.failed}
+              'failed_steps_stabilized': streams['stabilized'].stability.failed,
+              'interrupted': int(interrupted)}
     return results, counts
 
 
@@ -253,7 +272,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     Evaluate a stabilized video against its original and print the table.
 
     :param argv: command-line arguments (``sys.argv[1:]`` by default)
-    :return: process exit code
+    :return: process exit code: 0, 1 when a source cannot be read, 2 on a usage mistake, 130
+        when interrupted (the table then covers the frames read)
     """
     summary = __doc__.strip().splitlines()[0].replace('``', '')
     parser = argparse.ArgumentParser(description=summary)
@@ -266,23 +286,35 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if not 0.0 < args.region <= 1.0:
         parser.error('--region must be in (0, 1]')
     try:
-        by_stamp = all(parse_source(text)[1] is not None
-                       for text in (args.original, args.stabilized))
+        sources = [parse_source(text) for text in (args.original, args.stabilized)]
+    except EvaluationError as error:
+        print(f'stabilizer_evaluate: {error}', file=sys.stderr)
+        return 1
+    check_paths(parser, {'--json': args.json}, [path for path, _ in sources])
+    by_stamp = all(topic is not None for _, topic in sources)
+    try:
         results, counts = evaluate(read_source(args.original, by_stamp),
                                    read_source(args.stabilized, by_stamp), args.region)
     except (EvaluationError, ValueError) as error:
-        print(f'stabilizer_evaluate: {error}', file=sys.stderr)
+        print(f'stabilizer_evaluate: {first_line(error)}', file=sys.stderr)
         return 1
+    except KeyboardInterrupt:
+        print('stabilizer_evaluate: interrupted before any frame was scored', file=sys.stderr)
+        return INTERRUPTED
+    if counts['interrupted']:
+        print(f'stabilizer_evaluate: interrupted: the table covers the first '
+              f'{counts["frames_original"]} original and {counts["frames_stabilized"]} '
+              'stabilized frames', file=sys.stderr)
     print(f'original:   {args.original}')
     print(f'stabilized: {args.stabilized} (pairs by {"stamp" if by_stamp else "frame index"})')
     for line in format_table(results, counts, args.region):
         print('  ' + line)
-    if counts['frames_original'] != counts['frames_stabilized']:
+    if counts['frames_original'] != counts['frames_stabilized'] and not counts['interrupted']:
         print(f'  warning: {counts["frames_original"]} original frames against '
               f'{counts["frames_stabilized"]} stabilized ones', file=sys.stderr)
     if args.json is not None:
         args.json.write_text(json.dumps(json_ready(results), indent=2) + '\n')
-    return 0
+    return INTERRUPTED if counts['interrupted'] else 0
 
 
 if __name__ == '__main__':

@@ -342,6 +342,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     :param argv: command-line arguments (``sys.argv[1:]`` by default)
     :return: process exit code
     """
+    from .cli import check_paths, input_problem, INTERRUPTED, size_type
+
     summary = __doc__.strip().splitlines()[0].replace('``', '')
     parser = argparse.ArgumentParser(description=summary)
     parser.add_argument('input', nargs='?', help='a video file, or the word generated')
@@ -360,7 +362,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--motion', choices=('steady', 'weave'), default='steady',
                         help='generated intended path: a steady pan, or the weaving pan with '
                         'roll and zoom of the demo sequence')
-    parser.add_argument('--size', default='640x480', help='generated WIDTHxHEIGHT')
+    parser.add_argument('--size', type=size_type(), default=(640, 480),
+                        help='generated WIDTHxHEIGHT (default 640x480)')
     parser.add_argument('--frames', type=int, default=200, help='generated sequence length')
     parser.add_argument('--seed', type=int, default=1, help='generated sequence seed')
     args = parser.parse_args(argv)
@@ -375,10 +378,25 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error('--region must be in (0, 1]')
     if args.tolerance_px < 0.0 or args.tolerance_db < 0.0:
         parser.error('--tolerance-px and --tolerance-db must not be negative')
+    if generated and args.frames < 3:
+        parser.error('--frames must be at least 3')
+    check_paths(parser, {'--csv': args.csv, '--plot': args.plot},
+                [] if generated else [Path(args.input)])
+    problem = None if generated else input_problem(Path(args.input))
+    if problem is not None:
+        print(f'stabilizer_sweep: {problem}', file=sys.stderr)
+        return 1
+    try:
+        return _run(args, generated)
+    except KeyboardInterrupt:
+        print('stabilizer_sweep: interrupted; nothing written', file=sys.stderr)
+        return INTERRUPTED
+
+
+def _run(args: argparse.Namespace, generated: bool) -> int:
+    """Sweep what the parsed arguments name, print the table and write the outputs."""
     if generated:
-        if args.frames < 3:
-            parser.error('--frames must be at least 3')
-        width, height = (int(v) for v in args.size.lower().split('x'))
+        width, height = args.size
         kind = SteadyPanSequence if args.motion == 'steady' else ShakySequence
         sequence = kind(width, height, args.frames, seed=args.seed)
         frames = [sequence.frame(index) for index in range(len(sequence))]

@@ -348,4 +348,4 @@ def test_parse_source_and_its_errors(tmp_path, capsys):
         with pytest.raises(evaluate.EvaluationError):
             evaluate.parse_source(wrong)
     assert evaluate.main([str(tmp_path / 'missing.mp4'), str(video)]) == 1
-    assert 'does not exist' in capsys.readouterr().err
+    assert 'no such file' in capsys.readouterr().err
