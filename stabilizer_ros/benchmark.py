@@ -12,6 +12,7 @@ from typing import Dict, List, Optional, Sequence
 import cv2
 import numpy as np
 
+from .cli import format_size, int_type, sizes_type
 from .core import Stabilizer, StabilizerConfig
 from .core.stabilizer import STAGES
 from .core.synthetic import ShakySequence
@@ -73,20 +74,23 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     :return: process exit code
     """
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--frames', type=int, default=200, help='frames per resolution')
-    parser.add_argument('--sizes', default=','.join(DEFAULT_SIZES),
+    parser.add_argument('--frames', type=int_type(1), default=200, help='frames per resolution')
+    parser.add_argument('--sizes', type=sizes_type(), default=','.join(DEFAULT_SIZES),
                         help='comma-separated WIDTHxHEIGHT list')
     parser.add_argument('--method', default='klt', help='estimation.method')
     args = parser.parse_args(argv)
     if args.frames <= StabilizerConfig().intention.window_after:
         parser.error('--frames must exceed intention.window_after, whose first frames '
                      'produce no output and are not timed')
+    try:
+        config = StabilizerConfig().with_values({'estimation.method': args.method})
+        Stabilizer(config)
+    except ValueError as error:
+        parser.error(f'--method: {error}')
     cv2.setNumThreads(1)
-    config = StabilizerConfig().with_values({'estimation.method': args.method})
     results = {}
-    for size in args.sizes.split(','):
-        width, height = (int(v) for v in size.lower().split('x'))
-        results[size] = measure(width, height, args.frames, config)
+    for width, height in args.sizes:
+        results[format_size((width, height))] = measure(width, height, args.frames, config)
     print(f'stabilizer_ros core benchmark: estimation.method={args.method}, '
           f'{args.frames} frames per size, OpenCV {cv2.__version__}, 1 thread')
     print('\n'.join(table(results)))

@@ -21,6 +21,8 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from .cli import format_size, parse_size, sizes_type
+
 DISTINCT_FRAMES = 40
 
 
@@ -76,7 +78,7 @@ def _camera(args: argparse.Namespace) -> None:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Image
 
-    width, height = (int(v) for v in args.size.split('x'))
+    width, height = parse_size(args.size)
     payloads = camera_payloads(width, height)
     rclpy.init()
     node = rclpy.create_node('camera', namespace=args.namespace)
@@ -185,7 +187,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     :return: process exit code
     """
     parser = argparse.ArgumentParser(description=__doc__.strip().splitlines()[0])
-    parser.add_argument('--sizes', default='640x480,1280x720')
+    parser.add_argument('--sizes', type=sizes_type(), default='640x480,1280x720',
+                        help='comma-separated WIDTHxHEIGHT list')
     parser.add_argument('--fps', type=float, default=60.0)
     parser.add_argument('--seconds', type=float, default=10.0, help='camera run per case')
     parser.add_argument('--role', choices=('camera', 'sink'), help=argparse.SUPPRESS)
@@ -200,10 +203,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.role == 'sink':
         _sink(args)
         return 0
+    if not (args.fps > 0 and args.seconds > 0):
+        parser.error('--fps and --seconds must be positive')
     frames = int(args.seconds * args.fps)
+    if frames <= 11:
+        parser.error('--seconds x --fps must exceed 11 frames, the window the latency skips')
     rows: List[str] = [f'{"size":>9} {"profile":>9} {"sent":>5} {"recv":>5} {"lost":>5} '
                        f'{"cam fps":>8} {"out fps":>8} {"lat med ms":>10} {"lat p95 ms":>10}']
-    for size in args.sizes.split(','):
+    for size in map(format_size, args.sizes):
         for name, profile in (('default', None), ('large_shm', _profile_path())):
             result = run_case(size, args.fps, frames, profile)
             rows.append(f'{size:>9} {name:>9} {result["sent"]:>5} {result["received"]:>5} '

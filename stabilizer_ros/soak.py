@@ -39,6 +39,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .cli import check_paths, int_type, parse_size
 from .node_benchmark import node_command
 
 _WINDOW_AFTER = 11
@@ -135,7 +136,7 @@ def _camera(args: argparse.Namespace) -> None:
     from sensor_msgs.msg import Image
     from .node_benchmark import camera_payloads, DISTINCT_FRAMES
 
-    width, height = _size(args.size)
+    width, height = parse_size(args.size)
     payloads = camera_payloads(width, height)
     rclpy.init()
     node = rclpy.create_node('camera', namespace=args.namespace)
@@ -172,11 +173,6 @@ def _camera(args: argparse.Namespace) -> None:
     Path(args.output).write_text(json.dumps(report))
     node.destroy_node()
     rclpy.shutdown()
-
-
-def _size(text: str) -> Tuple[int, int]:
-    width, height = (int(value) for value in text.lower().split('x'))
-    return width, height
 
 
 def _phases(text: str) -> List[Tuple[float, float]]:
@@ -529,7 +525,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--fps', default='30',
                         help='frames/s per camera; a comma-separated list runs one phase each')
     parser.add_argument('--minutes', type=float, default=10.0, help='length of each phase')
-    parser.add_argument('--nodes', type=int, default=1, help='cameras, one node each')
+    parser.add_argument('--nodes', type=int_type(1, 64), default=1,
+                        help='cameras, one node each (1-64)')
     parser.add_argument('--overload', action='store_true',
                         help='calibrate, publish at 2x the capacity, then recover')
     parser.add_argument('--interval', type=float, default=10.0, help='seconds between samples')
@@ -545,6 +542,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.role == 'camera':
         _camera(args)
         return 0
+    try:
+        parse_size(args.size)
+    except ValueError as error:
+        parser.error(f'--size: {error}')
+    try:
+        rates = [float(value) for value in args.fps.split(',')]
+    except ValueError:
+        parser.error(f'--fps: {args.fps!r} is not a frame rate or a comma-separated list of '
+                     'them, such as 30 or 30,60')
+    if not all(0.0 < rate <= 1000.0 for rate in rates):
+        parser.error(f'--fps: {args.fps!r}: every rate must be in (0, 1000] frames/s')
+    if not (args.minutes > 0.0 and args.interval > 0.0):
+        parser.error('--minutes and --interval must be positive')
+    check_paths(parser, {'--json': Path(args.json) if args.json else None})
     return _soak(args)
 
 
