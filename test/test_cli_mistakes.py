@@ -223,18 +223,38 @@ def long_clip(path, frames=900, width=640, height=480):
     return path
 
 
-def interrupt(command, cwd, after=3.0):
+def cpu_seconds(pid):
     """
-    Start a console script, send it SIGINT (Ctrl-C) after a moment, and wait for its end.
+    Return the CPU time a process has used so far.
+
+    :param pid: the process
+    :return: user and system time in seconds (0 once it is gone)
+    """
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def interrupt(command, cwd, busy=2.0):
+    """
+    Start a console script, send it SIGINT (Ctrl-C) once it is at work, and wait for its end.
+
+    The script is at work once it has used ``busy`` seconds of CPU (its imports take about half
+    a second), however loaded the machine is.
 
     :param command: the script's name and arguments
     :param cwd: its working directory
-    :param after: seconds before the SIGINT (the imports take under one)
+    :param busy: CPU seconds before the SIGINT
     :return: exit status, stdout, stderr
     """
     process = subprocess.Popen([str(BIN / command[0]), *map(str, command[1:])], cwd=cwd,
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(after)
+    deadline = time.monotonic() + 60.0
+    while process.poll() is None and cpu_seconds(process.pid) < busy and \
+            time.monotonic() < deadline:
+        time.sleep(0.05)
     assert process.poll() is None, 'finished before the interrupt: make the work longer'
     process.send_signal(signal.SIGINT)
     out, err = process.communicate(timeout=60)
