@@ -34,8 +34,8 @@ stabilizer:
       window_before: 11
       # Future frames in the window, and so the output delay [0, 500]
       window_after: 11
-      # Window weights (moving_average | gaussian)
-      filter: moving_average
+      # crop_aware: a smoothing kept inside what the crop hides; moving_average (the paper) or gaussian: window weights, then the clamp (crop_aware | moving_average | gaussian)
+      filter: crop_aware
     compensation:
       # crop_zoom hides borders with a fixed zoom and clamps the correction; black, replicate and reflect fill them (crop_zoom | black | replicate | reflect)
       border: crop_zoom

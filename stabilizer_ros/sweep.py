@@ -10,10 +10,11 @@ within a stated tolerance of the all-samples result: the ITF within ``--toleranc
 all-samples ITF, and each RMSE under ``--tolerance-px`` of displacement at the frame corner
 (see :func:`limits` and :func:`knee`).
 
-The motion is measured once: the measured path (and each freeze decision) does not depend on
+The motion is measured once: the measured steps (and each freeze decision) do not depend on
 the window. Per N only the intention is filtered again and the frames warped again, with the
-core's own filter (:func:`~stabilizer_ros.core.intention.intention_at`) and compensator, which
-gives exactly what a :class:`~stabilizer_ros.core.Stabilizer` with that window outputs.
+core's own filter (:func:`~stabilizer_ros.core.stabilizer.paper_corrections`) and compensator,
+which gives exactly what a :class:`~stabilizer_ros.core.Stabilizer` with that window and the
+paper's filter outputs (a ``crop_aware`` configuration is swept with ``moving_average``).
 """
 
 import argparse
@@ -28,7 +29,7 @@ import numpy as np
 
 from .core import metrics, Motion, Stabilizer, StabilizerConfig
 from .core.compensation import Compensator
-from .core.intention import intention_at
+from .core.stabilizer import paper_corrections
 from .core.synthetic import ShakySequence
 from .evaluate import EvaluationError, read_video_file
 
@@ -83,15 +84,18 @@ class SteadyPanSequence(ShakySequence):
         return [Motion(tx=pan * k) for k in range(count)], jitter
 
 
-def measure_path(frames: Sequence[np.ndarray], stamps: Sequence[float],
-                 config: StabilizerConfig) -> List[Motion]:
+PAPER_FILTERS = ('moving_average', 'gaussian')
+
+
+def measure_steps(frames: Sequence[np.ndarray], stamps: Sequence[float],
+                  config: StabilizerConfig) -> List[Motion]:
     """
-    Run the stabilizer once and return the measured ``cur_from_first`` path of every frame.
+    Run the stabilizer once and return the step its path took at every frame.
 
     :param frames: the input images
     :param stamps: their times, seconds
-    :param config: the stabilizer configuration (its window does not change the path)
-    :return: one motion per frame (frozen frames hold the path)
+    :param config: the stabilizer configuration (its window does not change the steps)
+    :return: one ``cur_from_prev`` per frame (frozen frames: predicted or the identity)
     :raises ValueError: when the stream breaks into segments (size change, stamp backwards)
     """
     stabilizer = Stabilizer(config)
@@ -102,42 +106,63 @@ def measure_path(frames: Sequence[np.ndarray], stamps: Sequence[float],
     if stabilizer.segment_breaks:
         raise ValueError('the input breaks into segments '
                          f'({dict(stabilizer.segment_breaks)}); sweep one segment at a time')
-    return [frame.path for frame in outputs]
+    return [frame.step for frame in outputs]
 
 
-def window_intention(path: Sequence[Motion], window: int,
-                     config: StabilizerConfig) -> List[Motion]:
+def cumulative_path(steps: Sequence[Motion]) -> List[Motion]:
     """
-    Filter the path with N frames before and N after, as the stabilizer would.
+    Chain the steps into the ``cur_from_first`` path of a clip.
 
-    :param path: the measured path, one motion per frame
+    :param steps: one ``cur_from_prev`` per frame (the first is not used)
+    :return: one motion per frame, the first the identity
+    """
+    path = [Motion()]
+    for step in steps[1:]:
+        path.append(path[-1].then(step))
+    return path
+
+
+def paper_config(config: StabilizerConfig, window: int) -> StabilizerConfig:
+    """
+    Return the configuration with N frames before and N after, and the paper's filter.
+
+    :param config: the configuration (a ``crop_aware`` filter becomes ``moving_average``)
     :param window: N
-    :param config: the configuration whose filter weights are used
-    :return: the intention, one motion per frame
+    :return: the configuration the sweep filters with
     """
-    intention = config.with_values({'intention.window_before': window,
-                                    'intention.window_after': window}).intention
-    values = np.array([motion.vector() for motion in path])
-    return [Motion.from_vector(intention_at(values, index, intention))
-            for index in range(len(values))]
+    weights = config.intention.filter
+    return config.with_values({
+        'intention.window_before': window, 'intention.window_after': window,
+        'intention.filter': weights if weights in PAPER_FILTERS else 'moving_average'})
 
 
-def stabilized_frames(frames: Sequence[np.ndarray], path: Sequence[Motion],
-                      intention: Sequence[Motion],
+def window_corrections(steps: Sequence[Motion], window: int,
+                       config: StabilizerConfig) -> List[Motion]:
+    """
+    Filter the path with N frames before and N after, exactly as the stabilizer would.
+
+    :param steps: the measured steps, one per frame
+    :param window: N
+    :param config: the configuration (see :func:`paper_config`)
+    :return: the wanted correction of every frame, before the crop clamps it
+    """
+    return paper_corrections(steps, paper_config(config, window).intention)
+
+
+def stabilized_frames(frames: Sequence[np.ndarray], corrections: Sequence[Motion],
                       config: StabilizerConfig) -> Iterator[np.ndarray]:
     """
-    Warp every frame by its correction ``intention ∘ path⁻¹``, as the stabilizer does.
+    Warp every frame by its correction, clamped by the crop as the stabilizer does.
 
     :param frames: the input images
-    :param path: the measured path, one motion per frame
-    :param intention: the intended path, one motion per frame
+    :param corrections: one wanted ``stabilized_from_raw`` per frame
     :param config: the configuration whose compensation is used
     :return: an iterator of the output images
     """
     height, width = frames[0].shape[:2]
     compensator = Compensator(config.compensation, width, height)
-    for image, measured, intended in zip(frames, path, intention):
-        _, warp = compensator.warp_for(measured.inverse().then(intended))
+    for image, correction in zip(frames, corrections):
+        _, warp = compensator.warp_for(correction)
         yield compensator.apply(image, warp)
 
 
@@ -155,17 +180,22 @@ def sweep(frames: Sequence[np.ndarray], stamps: Sequence[float], max_window: int
     :return: one row per N, with the input's and the all-samples result's ITF
     """
     config = config or StabilizerConfig()
-    path = measure_path(frames, stamps, config)
+    steps = measure_steps(frames, stamps, config)
+    path = cumulative_path(steps)
     ideal = metrics.all_samples_intention(path)
     rows = []
     for window in range(1, max_window + 1):
-        intention = window_intention(path, window, config)
+        corrections = window_corrections(steps, window, config)
+        intention = [measured.then(correction)
+                     for measured, correction in zip(path, corrections)]
         rows.append(SweepRow(
-            window, metrics.itf(stabilized_frames(frames, path, intention, config), region),
+            window, metrics.itf(stabilized_frames(frames, corrections, config), region),
             metrics.parameter_rmse(intention, ideal)))
+    ideal_corrections = [measured.inverse().then(intended)
+                         for measured, intended in zip(path, ideal)]
     height, width = frames[0].shape[:2]
     return SweepResult(rows, metrics.itf(frames, region),
-                       metrics.itf(stabilized_frames(frames, path, ideal, config), region),
+                       metrics.itf(stabilized_frames(frames, ideal_corrections, config), region),
                        width, height)
 
 

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from stabilizer_ros.core import FreezeConfig, Motion, MotionEstimate
@@ -64,17 +65,27 @@ def test_injected_freeze_decisions_carry_value_and_limit(injected_run):
 
 
 def test_frozen_motion_does_not_enter_the_path(injected_run):
-    """A frozen frame's path is the previous path; a kept frame's adds its inter-frame motion."""
+    """A frozen frame steps the path by a prediction (or the identity), a kept one by its own."""
     sequence, outputs = injected_run
     assert outputs[0].path == Motion()
+    kept_steps = []
     for previous, frame in zip(outputs, outputs[1:]):
-        expected = previous.path if frame.freeze.frozen else \
-            previous.path.then(frame.inter_frame)
-        assert frame.path.vector() == pytest.approx(expected.vector(), abs=1e-12)
+        if frame.freeze.reason == 'repeated_frame':
+            assert (frame.step, frame.step_source) == (Motion(), 'identity')
+        elif frame.freeze.frozen:
+            predicted = np.mean([step.vector() for step in kept_steps[-5:]], axis=0)
+            assert frame.step_source == 'predicted'
+            assert frame.step.vector() == pytest.approx(predicted, abs=1e-12)
+        else:
+            assert (frame.step, frame.step_source) == (frame.inter_frame, 'measured')
+            kept_steps.append(frame.step)
+        expected = previous.path.then(frame.step)
+        assert frame.path.vector() == pytest.approx(expected.vector(), abs=1e-9)
     jumps = [frame for frame in outputs
              if frame.freeze.reason in ('scale', 'rotation', 'translation_x', 'translation_y')]
     assert jumps
-    assert all(frame.inter_frame != Motion() for frame in jumps)
+    assert all(frame.inter_frame != Motion() and frame.step != frame.inter_frame
+               for frame in jumps)
 
 
 def test_clean_sequence_has_no_frozen_frame(shaky_small_run):

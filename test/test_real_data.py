@@ -35,10 +35,8 @@ def test_itf_rises_on_shaky_clips(name, tmp_path):
     assert output.get(cv2.CAP_PROP_FPS) == pytest.approx(capture.get(cv2.CAP_PROP_FPS), rel=1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason='a fast pan at 10.5 fps: corrections beyond the '
-                   'crop_zoom bound are clamped and three frames lose their tracks; known gap')
 def test_itf_rises_on_the_fast_indoor_pan(tmp_path):
-    """fire2.mp4 (strong shake, 25 frames at 10.5 fps)."""
+    """fire2.mp4 (strong shake, 25 frames at 10.5 fps): no longer below the input."""
     report = stabilize('fire2.mp4', tmp_path)
     assert report['itf_after'] > report['itf_before']
 

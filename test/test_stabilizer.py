@@ -98,9 +98,10 @@ def test_warp_is_correction_then_zoom_and_is_what_was_applied(shaky_small_frames
 
 
 def test_zero_windows_leave_frames_uncorrected(shaky_small_frames, run_stabilizer):
-    """With no past and no future frames the intention is the path, so nothing is corrected."""
+    """With the paper's filter and no past or future frames nothing is corrected."""
     outputs = run_stabilizer(shaky_small_frames[:20],
-                             configured(intention__window_before=0, intention__window_after=0))
+                             configured(intention__window_before=0, intention__window_after=0,
+                                        intention__filter='moving_average'))
     for frame in outputs:
         assert frame.correction.vector() == pytest.approx(np.zeros(4), abs=1e-12)
 
@@ -129,12 +130,18 @@ def test_dtype_and_shape_are_preserved(encoding, shaky_small_frames, run_stabili
         assert all((frame.image[:, :, 3] == 255).all() for frame in outputs)
 
 
+@pytest.mark.parametrize('filter_name', ['moving_average', 'crop_aware'])
 @pytest.mark.parametrize('zoom', [1.0, 1.02, 1.05])
-def test_crop_zoom_never_shows_the_border(zoom, very_shaky_small, run_stabilizer):
-    """In crop_zoom every output pixel comes from inside the input frame."""
+def test_crop_zoom_never_shows_the_border(zoom, filter_name, very_shaky_small, run_stabilizer):
+    """In crop_zoom every output pixel comes from inside the input frame, whatever the filter."""
     width, height = very_shaky_small.width, very_shaky_small.height
-    outputs = run_stabilizer(very_shaky_small, configured(compensation__zoom=zoom))
-    assert any(is_clamped(frame) for frame in outputs)
+    outputs = run_stabilizer(very_shaky_small, configured(compensation__zoom=zoom,
+                                                          intention__filter=filter_name))
+    clamped = sum(map(is_clamped, outputs))
+    if filter_name == 'moving_average':
+        assert clamped > 0
+    else:  # the crop-aware intention stays inside what the crop hides, up to rounding
+        assert clamped <= 0.05 * len(outputs)
     white = np.full((height, width), 255, np.uint8)
     for frame in outputs:
         corners = source_corners(frame.warp, width, height)

@@ -12,40 +12,29 @@ from stabilizer_ros.core import metrics, Motion, StabilizerConfig
 from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
 
 
-def test_refiltering_gives_exactly_the_stabilizer_output(shaky_small, shaky_small_frames,
-                                                         shaky_small_run):
-    """The path measured once, refiltered for N = 11 and rewarped, is the stabilizer's output."""
-    frames = [image for image, _ in shaky_small_frames]
-    config = StabilizerConfig()
-    path = sweep.measure_path(frames, shaky_small.stamps, config)
-    assert path == [frame.path for frame in shaky_small_run]
-    intention = sweep.window_intention(path, 11, config)
-    assert intention == [frame.intention for frame in shaky_small_run]
-    for image, frame in zip(sweep.stabilized_frames(frames, path, intention, config),
-                            shaky_small_run):
-        assert np.array_equal(image, frame.image)
-
-
-def test_refiltering_matches_a_stabilizer_with_another_window(run_stabilizer):
-    """For N = 3 before and after too, with freezes in the stream."""
+@pytest.mark.parametrize('window', [11, 3])
+def test_refiltering_gives_exactly_the_stabilizer_output(window, run_stabilizer):
+    """Steps measured once, refiltered for N and rewarped, are the paper-mode stabilizer's."""
     sequence = ShakySequence(160, 120, 40, seed=6, bursts=[FreezeBurst(12, 3, Motion(tx=21.0))])
     frames = [sequence.frame(index) for index in range(len(sequence))]
-    config = StabilizerConfig().with_values({'intention.window_before': 3,
-                                             'intention.window_after': 3})
+    config = sweep.paper_config(StabilizerConfig(), window)
     expected = run_stabilizer(zip(frames, sequence.stamps), config)
     assert sum(frame.freeze.frozen for frame in expected) == 4
-    path = sweep.measure_path(frames, sequence.stamps, StabilizerConfig())
-    produced = sweep.stabilized_frames(frames, path, sweep.window_intention(path, 3, config),
-                                       config)
+    steps = sweep.measure_steps(frames, sequence.stamps, StabilizerConfig())
+    assert steps == [frame.step for frame in expected]
+    corrections = sweep.window_corrections(steps, window, StabilizerConfig())
+    assert [frame.path.then(correction) for frame, correction in zip(expected, corrections)] \
+        == [frame.intention for frame in expected]
+    produced = sweep.stabilized_frames(frames, corrections, config)
     assert all(np.array_equal(image, frame.image) for image, frame in zip(produced, expected))
 
 
-def test_measure_path_refuses_a_broken_stream():
+def test_measure_steps_refuses_a_broken_stream():
     """A stream that breaks into segments cannot be swept as one path."""
     frames = [np.zeros((40, 40), np.uint8), np.zeros((40, 40), np.uint8),
               np.zeros((48, 40), np.uint8)]
     with pytest.raises(ValueError, match='segments'):
-        sweep.measure_path(frames, [0.0, 0.1, 0.2], StabilizerConfig())
+        sweep.measure_steps(frames, [0.0, 0.1, 0.2], StabilizerConfig())
 
 
 def test_steady_pan_sequence_keeps_the_base_jitter():

@@ -1,16 +1,23 @@
 """Compensation: warp the delayed frame by the correction, hiding or filling the borders."""
 
-from typing import Tuple
+import math
+from typing import Any, Tuple
 
 import cv2
 import numpy as np
 
 from .config import CompensationConfig
 from .geometry import image_center, Motion
+from .intention import Tube
 
 _BORDER_MODES = {'crop_zoom': cv2.BORDER_REPLICATE, 'black': cv2.BORDER_CONSTANT,
                  'replicate': cv2.BORDER_REPLICATE, 'reflect': cv2.BORDER_REFLECT}
 _CLAMP_STEPS = 12
+# Fill modes accept a border: the tube reaches this fraction of the frame beyond the crop.
+_FILL_ALLOWANCE = 0.1
+# The shares of the crop margin that the correction's zoom and roll may take.
+_SCALE_SHARE = 0.2
+_ROTATION_SHARE = 0.25
 
 
 class Compensator:
@@ -27,8 +34,8 @@ class Compensator:
         self._config = config
         self._size = (width, height)
         self._center = image_center(width, height)
-        self._zoom = Motion(scale=config.zoom)
         self._corners = ((0, 0), (width - 1, 0), (0, height - 1), (width - 1, height - 1))
+        self.tube = self._tube()
 
     def warp_for(self, correction: Motion) -> Tuple[Motion, np.ndarray]:
         """
@@ -47,7 +54,7 @@ class Compensator:
                 low, high = (middle, high) if self._covers(correction.scaled(middle)) \
                     else (low, middle)
             correction = correction.scaled(low)
-        return correction, self._matrix(correction)[:2].copy()
+        return correction, self._matrix(correction)
 
     def apply(self, image: np.ndarray, warp: np.ndarray) -> np.ndarray:
         """
@@ -61,17 +68,58 @@ class Compensator:
                                 borderMode=_BORDER_MODES[self._config.border], borderValue=0)
         return warped.reshape(image.shape)
 
+    def _tube(self) -> Tube:
+        """
+        Return the correction's bounds that keep the zoomed output inside the input.
+
+        The output's half-size ``(w, h)`` seen through the zoom ``z`` is ``(w, h) / z`` in the
+        input; a correction ``(s, theta, t)`` keeps it inside the half-size ``(W, H)`` that
+        may be seen (the frame, widened by the allowance in the fill modes) while
+        ``|R(-theta) t| <= s (W, H) - ((w c + h |sn|), (w |sn| + h c)) / z`` component-wise.
+        The bounds on ``|tx|, |ty|`` are the largest box inside that rotated box.
+        """
+        zoom = self._config.zoom
+        half_width, half_height = self._center
+        allowance = 0.0 if self._config.border == 'crop_zoom' else _FILL_ALLOWANCE
+        seen_width = half_width + allowance * self._size[0]
+        seen_height = half_height + allowance * self._size[1]
+        margin_x, margin_y = seen_width - half_width / zoom, seen_height - half_height / zoom
+        scale_bound = _SCALE_SHARE * min(margin_x / seen_width, margin_y / seen_height)
+        theta_bound = _ROTATION_SHARE * min(margin_x * zoom / half_height,
+                                            margin_y * zoom / half_width)
+
+        def translation(log_scale: Any, theta: Any) -> Tuple[Any, Any]:
+            scale, cos, sin = np.exp(log_scale), np.cos(theta), np.abs(np.sin(theta))
+            room_x = scale * seen_width - (half_width * cos + half_height * sin) / zoom
+            room_y = scale * seen_height - (half_width * sin + half_height * cos) / zoom
+            determinant = cos * cos - sin * sin
+            return (np.maximum(0.0, (cos * room_x - sin * room_y) / determinant),
+                    np.maximum(0.0, (cos * room_y - sin * room_x) / determinant))
+
+        return Tube(scale_bound, theta_bound, translation)
+
     def _matrix(self, correction: Motion) -> np.ndarray:
-        return correction.then(self._zoom).matrix(self._center)
+        """Return the 2x3 ``output_from_input`` of zoom after correction, about the centre."""
+        zoom = self._config.zoom
+        scale = zoom * correction.scale
+        cos, sin = scale * math.cos(correction.theta), scale * math.sin(correction.theta)
+        center_x, center_y = self._center
+        return np.array([
+            [cos, -sin, center_x - cos * center_x + sin * center_y + zoom * correction.tx],
+            [sin, cos, center_y - sin * center_x - cos * center_y + zoom * correction.ty]])
 
     def _covers(self, correction: Motion) -> bool:
         """Tell whether every output corner maps back inside the input frame."""
-        matrix = self._zoom.inverse().then(correction.inverse()).matrix(self._center)
-        (a, b, c), (d, e, f) = matrix[:2].tolist()
-        width, height = self._size
+        scale = 1.0 / (correction.scale * self._config.zoom)
+        cos, sin = scale * math.cos(correction.theta), scale * math.sin(correction.theta)
+        (center_x, center_y), (width, height) = self._center, self._size
         tolerance = 1e-6
         for x, y in self._corners:
-            source_x, source_y = a * x + b * y + c, d * x + e * y + f
+            # input - c = R(-theta) ((output - c) - z t) / (s z)
+            offset_x = x - center_x - self._config.zoom * correction.tx
+            offset_y = y - center_y - self._config.zoom * correction.ty
+            source_x = cos * offset_x + sin * offset_y + center_x
+            source_y = -sin * offset_x + cos * offset_y + center_y
             if not (-tolerance <= source_x <= width - 1 + tolerance
                     and -tolerance <= source_y <= height - 1 + tolerance):
                 return False

@@ -103,8 +103,10 @@ class IntentionConfig(Validated):
     window_before: int = option(11, 'Past frames in the filter window', low=0, high=500)
     window_after: int = option(11, 'Future frames in the window, and so the output delay',
                                low=0, high=500)
-    filter: str = option('moving_average', 'Window weights',  # noqa: A003, the ROS name
-                         choices=('moving_average', 'gaussian'))
+    filter: str = option(  # noqa: A003, the ROS name
+        'crop_aware', 'crop_aware: a smoothing kept inside what the crop hides; '
+        'moving_average (the paper) or gaussian: window weights, then the clamp',
+        choices=('crop_aware', 'moving_average', 'gaussian'))
 
 
 @dataclass(frozen=True)

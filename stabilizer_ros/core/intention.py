@@ -1,5 +1,10 @@
-"""The motion intention: a low-pass filter of the cumulative camera path."""
+"""The motion intention: the paper's low-pass filter, and the crop-aware smoothing."""
 
+from dataclasses import dataclass
+import functools
+from typing import Any, Callable, List, Tuple
+
+import cv2
 import numpy as np
 
 from .config import IntentionConfig
@@ -7,7 +12,7 @@ from .config import IntentionConfig
 
 def intention_at(paths: np.ndarray, position: int, config: IntentionConfig) -> np.ndarray:
     """
-    Filter the cumulative path around one frame.
+    Filter the path around one frame: the paper's motion intention.
 
     ``paths`` holds the ``(log_scale, theta, tx, ty)`` path of the frames the window can see:
     at most ``window_before`` before ``position`` and ``window_after`` after it. A line is
@@ -15,9 +20,11 @@ def intention_at(paths: np.ndarray, position: int, config: IntentionConfig) -> n
     centred window (the paper's 11 + 11) that is exactly the paper's weighted average; where
     the window is cut at the ends of the stream, or is one-sided by configuration (causal mode),
     the line keeps a steady pan from lagging behind or running ahead, so no frame needs a
-    correction larger than its jitter.
+    correction larger than its jitter. The weights are the moving average's, or Gaussian for
+    ``filter = gaussian``. The paths may be relative to any frame; the stabilizer uses the
+    filtered frame itself.
 
-    :param paths: Nx4 float64 cumulative path of consecutive frames
+    :param paths: Nx4 float64 path of consecutive frames
     :param position: row of ``paths`` holding the frame to filter for
     :param config: the window sizes and weights
     :return: the intended ``(log_scale, theta, tx, ty)`` for that frame
@@ -38,7 +45,168 @@ def intention_at(paths: np.ndarray, position: int, config: IntentionConfig) -> n
 
 
 def _weights(offsets: np.ndarray, config: IntentionConfig) -> np.ndarray:
-    if config.filter == 'moving_average':
+    if config.filter != 'gaussian':
         return np.ones_like(offsets)
     sigma = max(1.0, (config.window_before + config.window_after) / 4.0)
     return np.exp(-0.5 * (offsets / sigma) ** 2)
+
+
+@dataclass(frozen=True)
+class Tube:
+    """
+    How far the correction of a frame may reach before the output shows what the input lacks.
+
+    ``log_scale`` and ``theta`` bound the correction's zoom and roll; ``translation`` gives
+    the bound on ``|tx|`` and ``|ty|`` once the zoom and roll of the correction are known
+    (numbers or arrays of them).
+    """
+
+    log_scale: float
+    theta: float
+    translation: Callable[[Any, Any], Tuple[Any, Any]]
+
+
+class CropAwareIntention:
+    """
+    The intended path that stays inside what the crop can hide: a constrained smoothing.
+
+    For the frame being output, the intention over a horizon of ``1 + max(window_before,
+    window_after)`` frames minimises its squared velocity and acceleration subject to every
+    correction staying inside the :class:`Tube`, and to the end of the horizon lying near
+    the trend of the measured path (a line fitted through the horizon). So it holds still
+    while the crop can absorb the motion and follows a pan without lagging; the band the end
+    must lie in narrows as the pan gets faster. Each parameter is measured in units of its
+    tube, so one set of weights holds for any frame size. The past is the intention already
+    output, so the path goes on smoothly from it; frames of the horizon beyond
+    ``window_after`` are predicted with a constant-velocity line through the last
+    ``window_before`` measured frames. Every delay runs the same machinery; a longer delay
+    sees more of the truth. Corrections that would leave the tube are pinned to its wall and
+    the rest is solved again, so the intention bends early instead of being clamped late.
+    """
+
+    def __init__(self, config: IntentionConfig) -> None:
+        """
+        Set up the solver for one window configuration and one stream.
+
+        :param config: the window sizes
+        """
+        self._after = config.window_after
+        self._before = config.window_before
+        self.horizon = 1 + max(config.window_before, config.window_after)
+        first = _differences(self.horizon, (-1.0, 1.0))
+        second = _differences(self.horizon, (1.0, -2.0, 1.0))
+        quadratic = _VELOCITY * first.T @ first + _ACCELERATION * second.T @ second
+        self._system = quadratic[2:, 2:] + _FOLLOW * np.eye(self.horizon)
+        self._inverse = np.linalg.inv(self._system)
+        self._coupling = quadratic[2:, :2].T.copy()
+        self._trend = _line_end_weights(self.horizon)
+
+    def intention(self, paths: np.ndarray, position: int, past: np.ndarray,
+                  tube: Tube) -> np.ndarray:
+        """
+        Return the intention of the frame at ``position``, relative to that frame.
+
+        :param paths: Nx4 measured ``(log_scale, theta, tx, ty)`` of the window's frames,
+            relative to the frame at ``position`` (whose row is zero)
+        :param position: the row of the frame being output
+        :param past: 2x4 intention of the two frames output before it, relative to it
+        :param tube: the correction's bounds
+        :return: the intended ``(log_scale, theta, tx, ty)``; minus the path it is the
+            correction, since the path of the frame is zero
+        """
+        # A tube of zero width (no zoom to crop) pins the intention to the path.
+        unit = np.maximum(np.array((tube.log_scale, tube.theta, *tube.translation(0.0, 0.0))),
+                          _NARROWEST_TUBE)
+        target = (self._target(paths, position) / unit).T
+        trend, slope = self._trend @ target.T
+        band = np.minimum(np.maximum(1.0 - _PAN_NARROWING * self.horizon * np.abs(slope),
+                                     _END_BAND), 1.0)
+        free = (_FOLLOW * target - (past / unit).T @ self._coupling) @ self._inverse
+        solution = np.empty_like(free)
+        solution[:2] = self._inside(free[:2], target[:2], 1.0, trend[:2], band[:2])
+        zoom_roll = (solution[:2] - target[:2]) * unit[:2, None]
+        room = np.array(tube.translation(*zoom_roll)) / unit[2:, None]
+        solution[2:] = self._inside(free[2:], target[2:], room, trend[2:], band[2:])
+        return solution[:, 0] * unit
+
+    def _inside(self, free: np.ndarray, target: np.ndarray, room: Any, trend: np.ndarray,
+                band: np.ndarray) -> np.ndarray:
+        """
+        Keep some parameters' free solution (rows of ``free``) inside their tube.
+
+        Each frame's value stays within ``room`` of the target; the last frame's also within
+        ``band`` of the trend. Rows that leave are solved again with frames pinned to the
+        wall (:meth:`_pinned`).
+        """
+        low, high = target - room, target + room
+        low[:, -1] = np.minimum(np.maximum(low[:, -1], trend - band), high[:, -1])
+        high[:, -1] = np.maximum(np.minimum(high[:, -1], trend + band), low[:, -1])
+        solution = free.copy()
+        for row in np.flatnonzero(((free < low) | (free > high)).any(axis=1)):
+            solution[row] = self._pinned(free[row], low[row], high[row])
+        return np.minimum(np.maximum(solution, low), high)
+
+    def _pinned(self, free: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
+        pinned: List[int] = []
+        walls: List[float] = []
+        solution = free
+        for _ in range(self.horizon):
+            below, above = low - solution, solution - high
+            worst = int(np.argmax(np.maximum(below, above)))
+            if max(below[worst], above[worst]) <= 1e-12:
+                break
+            pinned.append(worst)
+            walls.append(low[worst] if below[worst] > 0 else high[worst])
+            columns = self._inverse[:, pinned]
+            shift = np.array(walls) - free[pinned]
+            if len(pinned) == 1:
+                solution = free + columns[:, 0] * (shift[0] / columns[worst, 0])
+            else:
+                fixed = cv2.solve(columns[pinned], shift.reshape(-1, 1), flags=cv2.DECOMP_LU)[1]
+                solution = free + columns @ fixed.ravel()
+        return solution
+
+    def _target(self, paths: np.ndarray, position: int) -> np.ndarray:
+        """Return the measured path over the horizon, predicted beyond what is seen."""
+        visible = paths[position:position + min(self._after + 1, self.horizon)]
+        if len(visible) == self.horizon:
+            return visible
+        last = position + len(visible) - 1
+        anchor, slope = _line_end(paths[max(0, last - max(self._before, 1)):last + 1])
+        ahead = np.arange(1, self.horizon - len(visible) + 1, dtype=np.float64)[:, None]
+        return np.vstack((visible, anchor + ahead * slope))
+
+
+# The smoothing's weights, every parameter in units of its tube; the end band, in the same
+# units, is 1 (the whole tube) for a still camera and narrows to _END_BAND as it pans faster.
+_VELOCITY = 1.0
+_ACCELERATION = 1.0
+_FOLLOW = 4e-6
+_END_BAND = 0.1
+_PAN_NARROWING = 1.0
+_NARROWEST_TUBE = 1e-9
+
+
+def _differences(horizon: int, stencil: Tuple[float, ...]) -> np.ndarray:
+    """Return one difference row per frame of the horizon over ``[x-2, x-1, x0, ...]``."""
+    rows = np.zeros((horizon, horizon + 2))
+    for row in range(horizon):
+        rows[row, row + 3 - len(stencil):row + 3] = stencil
+    return rows
+
+
+@functools.lru_cache(maxsize=64)
+def _line_end_weights(count: int) -> np.ndarray:
+    """Return the 2xN weights giving a least-squares line's value at its last row and slope."""
+    if count < 2:
+        return np.array([[1.0], [0.0]])
+    offsets = np.arange(count, dtype=np.float64)
+    centred = offsets - offsets.mean()
+    slope = centred / (centred @ centred)
+    return np.vstack((np.full(count, 1.0 / count) + slope * centred[-1], slope))
+
+
+def _line_end(paths: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    """Fit a line through consecutive rows; return its value at the last row and its slope."""
+    end, slope = _line_end_weights(len(paths)) @ paths
+    return end, slope

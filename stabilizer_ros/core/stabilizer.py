@@ -5,21 +5,29 @@ from dataclasses import dataclass
 import math
 import numbers
 import time
-from typing import Deque, Dict, List, Optional, Tuple
+from typing import Deque, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from .compensation import Compensator
-from .config import StabilizerConfig
+from .config import IntentionConfig, StabilizerConfig
 from .estimation import (FIRST_FRAME, make_estimator, MotionEstimate, REPEATED,
-                         to_estimation_grey)
-from .freeze import FreezeDecision, FreezeDetector, mean_abs_difference
+                         STATUS_FIRST_FRAME, to_estimation_grey)
+from .freeze import FreezeDecision, FreezeDetector, mean_abs_difference, REASON_REPEATED
 from .geometry import IDENTITY, Motion
-from .intention import intention_at
+from .intention import CropAwareIntention, intention_at
+from .path import relative_paths, StepWindow
 
 BREAK_SIZE_CHANGED = 'size_changed'
 STAGES = ('prepare', 'estimate', 'filter', 'warp')
 BREAK_STAMP_BACKWARDS = 'stamp_backwards'
+# The reported path and intention start again from the identity every this many frames.
+REFERENCE_SPAN = 300
+# A failed or rejected frame steps the path by the mean of this many last kept steps.
+PREDICTION_STEPS = 5
+STEP_MEASURED = 'measured'
+STEP_PREDICTED = 'predicted'
+STEP_IDENTITY = 'identity'
 
 
 @dataclass(frozen=True)
@@ -27,11 +35,15 @@ class StabilizedFrame:
     """
     One output frame and everything known about it.
 
-    ``inter_frame`` is the measured ``cur_from_prev`` (kept even when the frame is frozen; the
-    path then moves by the identity instead). ``path`` and ``intention`` are ``cur_from_first``
-    since the stream (segment) began; ``correction`` is ``stabilized_from_raw`` as applied,
-    ``intention ∘ path⁻¹`` (intention minus measured: exact for log-scale and angle), possibly
-    clamped; ``warp`` is the 2x3 ``output_from_input`` pixel matrix, zoom included.
+    ``inter_frame`` is the measured ``cur_from_prev``, kept even when the frame is frozen;
+    ``step`` is the ``cur_from_prev`` the path moved by, and ``step_source`` says where it came
+    from: ``measured``, ``predicted`` (a frozen frame: the mean of the last kept steps) or
+    ``identity`` (a repeated frame, or the first). ``path`` and ``intention`` are
+    ``cur_from_reference`` and ``intended_from_reference``, relative to frame ``reference``:
+    the reference moves on every :data:`REFERENCE_SPAN` frames, so both stay bounded on an
+    unbounded stream (the filter itself never uses them). ``correction`` is
+    ``stabilized_from_raw`` as applied, ``intention ∘ path⁻¹`` unless the crop clamped it;
+    ``warp`` is the 2x3 ``output_from_input`` pixel matrix, zoom included.
     """
 
     image: np.ndarray
@@ -40,6 +52,9 @@ class StabilizedFrame:
     inter_frame: Motion
     estimate: MotionEstimate
     freeze: FreezeDecision
+    step: Motion
+    step_source: str
+    reference: int
     path: Motion
     intention: Motion
     correction: Motion
@@ -53,26 +68,75 @@ class _Pending:
     stamp: float
     estimate: MotionEstimate
     freeze: FreezeDecision
+    step: Motion
+    step_source: str
+    reference: int
     path: Motion
 
 
 class _Segment:
-    """The state of one continuous stream of same-size frames."""
+    """
+    The state of one continuous stream of same-size frames.
 
-    def __init__(self, config: StabilizerConfig, image: np.ndarray) -> None:
+    All of it is bounded: the inter-frame steps of the frames the window sees, the last
+    corrections output, the last kept steps, and the reported path since the reference.
+    """
+
+    def __init__(self, config: StabilizerConfig, image: np.ndarray, first_index: int) -> None:
         height, width = image.shape[:2]
+        intention = config.intention
         self.size = (width, height)
         self.signature = (image.shape, image.dtype)
         self.estimator = make_estimator(config.estimation)
         self.detector = FreezeDetector(config.freeze, width, height)
         self.compensator = Compensator(config.compensation, width, height)
-        window = config.intention.window_before + config.intention.window_after + 1
-        self.paths: Deque[np.ndarray] = deque(maxlen=window)
+        self.smoother = CropAwareIntention(intention) \
+            if intention.filter == 'crop_aware' else None
+        self.steps = StepWindow(window_size(intention))
+        self.corrections: Deque[Motion] = deque(maxlen=_PAST)
+        self.kept_steps: Deque[np.ndarray] = deque(maxlen=PREDICTION_STEPS)
         self.pending: Deque[_Pending] = deque()
+        self.reference = first_index
         self.path = IDENTITY
         self.grey: Optional[np.ndarray] = None
         self.last_image: Optional[np.ndarray] = None
         self.last_stamp = -math.inf
+
+
+_PAST = 2
+
+
+def window_size(config: IntentionConfig) -> int:
+    """
+    Return how many frames' steps the stabilizer holds: the window, and the output past.
+
+    :param config: the intention configuration
+    :return: ``max(window_before, 2) + window_after + 1``
+    """
+    return max(config.window_before, _PAST) + config.window_after + 1
+
+
+def paper_corrections(steps: Sequence[Motion], config: IntentionConfig) -> List[Motion]:
+    """
+    Return the wanted correction of every frame of a finished segment under the paper's filter.
+
+    This is what a :class:`Stabilizer` with ``filter`` ``moving_average`` or ``gaussian``
+    computes before the crop clamps it, from the same window of steps, so a path measured
+    once can be filtered again with another window (``stabilizer_sweep``) to the same bits.
+
+    :param steps: each frame's ``step`` (``cur_from_prev``), the segment's first one first
+    :param config: the window and its weights
+    :return: one ``stabilized_from_raw`` motion per frame
+    """
+    log_a = np.array([complex(math.log(step.scale), step.theta) for step in steps])
+    b = np.array([complex(step.tx, step.ty) for step in steps])
+    corrections = []
+    for index in range(len(steps)):
+        last = min(len(steps), index + config.window_after + 1)
+        first = max(0, last - window_size(config))
+        paths = relative_paths(log_a[first:last], b[first:last], index - first)
+        corrections.append(Motion.from_vector(intention_at(paths, index - first, config)))
+    return corrections
 
 
 class Stabilizer:
@@ -158,13 +222,13 @@ class Stabilizer:
         prepared = time.perf_counter()
         estimate, difference = self._measure(segment, grey)
         decision = segment.detector.decide(estimate, stamp, difference)
-        measured = time.perf_counter()
-        segment.path = segment.path.then(IDENTITY if decision.frozen else estimate.motion)
-        segment.paths.append(segment.path.vector())
+        step, source = _path_step(segment, estimate, decision)
+        self._advance_path(segment, step)
         segment.pending.append(_Pending(image, self._frames_in, stamp, estimate, decision,
-                                        segment.path))
+                                        step, source, segment.reference, segment.path))
         segment.grey, segment.last_image, segment.last_stamp = grey, image, stamp
         self._frames_in += 1
+        measured = time.perf_counter()
         self.stage_seconds['prepare'] = prepared - start
         self.stage_seconds['estimate'] = measured - prepared
         while len(segment.pending) > self._config.intention.window_after:
@@ -196,8 +260,15 @@ class Stabilizer:
             self.segment_breaks[reason] += 1
             outputs = self.flush()
         if self._segment is None:
-            self._segment = _Segment(self._config, image)
+            self._segment = _Segment(self._config, image, self._frames_in)
         return outputs
+
+    def _advance_path(self, segment: _Segment, step: Motion) -> None:
+        segment.steps.append(math.log(step.scale), step.theta, step.tx, step.ty)
+        if self._frames_in - segment.reference >= REFERENCE_SPAN:
+            segment.reference, segment.path = self._frames_in, IDENTITY
+        else:
+            segment.path = segment.path.then(step)
 
     def _measure(self, segment: _Segment, grey: np.ndarray) -> Tuple[MotionEstimate, float]:
         if segment.grey is None:
@@ -211,19 +282,58 @@ class Stabilizer:
     def _emit(self, segment: _Segment) -> StabilizedFrame:
         start = time.perf_counter()
         frame = segment.pending.popleft()
-        paths = np.array(segment.paths)
-        position = len(paths) - 1 - len(segment.pending)
-        intention = Motion.from_vector(intention_at(paths, position, self._config.intention))
-        correction, warp = segment.compensator.warp_for(frame.path.inverse().then(intention))
+        position = len(segment.steps) - 1 - len(segment.pending)
+        paths = segment.steps.paths(position)
+        if segment.smoother is None:
+            wanted = intention_at(paths, position, self._config.intention)
+        else:
+            wanted = segment.smoother.intention(paths, position, _past(segment, paths, position),
+                                                segment.compensator.tube)
+        correction, warp = segment.compensator.warp_for(Motion.from_vector(wanted))
+        segment.corrections.append(correction)
         filtered = time.perf_counter()
         image = segment.compensator.apply(frame.image, warp)
         self.stage_seconds['filter'] += filtered - start
         self.stage_seconds['warp'] += time.perf_counter() - filtered
         return StabilizedFrame(
-            image=image, index=frame.index,
-            stamp=frame.stamp, inter_frame=frame.estimate.motion, estimate=frame.estimate,
-            freeze=frame.freeze, path=frame.path, intention=intention, correction=correction,
-            warp=warp)
+            image=image, index=frame.index, stamp=frame.stamp,
+            inter_frame=frame.estimate.motion, estimate=frame.estimate, freeze=frame.freeze,
+            step=frame.step, step_source=frame.step_source, reference=frame.reference,
+            path=frame.path, intention=frame.path.then(Motion.from_vector(wanted)),
+            correction=correction, warp=warp)
+
+
+def _path_step(segment: _Segment, estimate: MotionEstimate,
+               decision: FreezeDecision) -> Tuple[Motion, str]:
+    """Return the step the path moves by for a frame, and where it comes from."""
+    if estimate.status == STATUS_FIRST_FRAME or decision.reason == REASON_REPEATED:
+        return IDENTITY, STEP_IDENTITY
+    if not decision.frozen:
+        segment.kept_steps.append(estimate.motion.vector())
+        return estimate.motion, STEP_MEASURED
+    if not segment.kept_steps:
+        return IDENTITY, STEP_IDENTITY
+    return Motion.from_vector(np.mean(segment.kept_steps, axis=0)), STEP_PREDICTED
+
+
+def _past(segment: _Segment, paths: np.ndarray, position: int) -> np.ndarray:
+    """
+    Return the intention of the frames output before ``position``, relative to it.
+
+    Where fewer frames were output, the earliest known one stands for those before it (at the
+    start of a stream: the frame itself, unmoved).
+    """
+    past = []
+    corrections = list(segment.corrections)
+    for back in range(min(_PAST, position), 0, -1):
+        log_scale, theta, tx, ty = paths[position - back].tolist()
+        if back <= len(corrections):
+            path = Motion(math.exp(log_scale), theta, tx, ty).then(corrections[-back])
+            log_scale, theta, tx, ty = math.log(path.scale), path.theta, path.tx, path.ty
+        past.append((log_scale, theta, tx, ty))
+    if not past:
+        past.append((0.0, 0.0, 0.0, 0.0))
+    return np.array([past[0]] * (_PAST - len(past)) + past)
 
 
 def _check_input(image: np.ndarray, stamp: float) -> None:

@@ -1,0 +1,80 @@
+"""
+Camera paths inside a window of frames, relative to one frame of that window.
+
+A similarity about the image centre is the complex map ``z -> a z + b`` with
+``a = scale * exp(i theta)`` and ``b = tx + i ty`` (``z = x + i y`` centred): composing is
+multiplying ``a`` and carrying ``b``, so a window's path is a cumulative sum in ``log a``.
+Everything here is relative to a frame inside the window, never to the first frame of the
+stream, so the values stay as small as the motion the window spans however long the stream is.
+"""
+
+import numpy as np
+
+
+class StepWindow:
+    """The inter-frame steps of the last ``size`` frames, kept as the complex map's terms."""
+
+    def __init__(self, size: int) -> None:
+        """
+        Start an empty window.
+
+        :param size: how many frames it holds at most
+        """
+        self._size = size
+        # Each step is stored twice, ``size`` apart, so the window is one contiguous slice.
+        self._log_a = np.zeros(2 * size, dtype=np.complex128)
+        self._b = np.zeros(2 * size, dtype=np.complex128)
+        self._count = 0
+
+    def __len__(self) -> int:
+        """Return how many frames the window holds."""
+        return min(self._count, self._size)
+
+    def append(self, log_scale: float, theta: float, tx: float, ty: float) -> None:
+        """
+        Add the step into the newest frame, ``cur_from_prev``.
+
+        :param log_scale: its log scale
+        :param theta: its roll, rad
+        :param tx: its x translation, pixels
+        :param ty: its y translation, pixels
+        """
+        slot = self._count % self._size
+        self._log_a[slot] = self._log_a[slot + self._size] = complex(log_scale, theta)
+        self._b[slot] = self._b[slot + self._size] = complex(tx, ty)
+        self._count += 1
+
+    def paths(self, reference: int) -> np.ndarray:
+        """
+        Return every held frame's ``cur_from_reference``, oldest first.
+
+        :param reference: the row (0 the oldest held frame) the paths are relative to
+        :return: Nx4 float64 ``(log_scale, theta, tx, ty)``
+        """
+        held = len(self)
+        start = (self._count - held) % self._size
+        return relative_paths(self._log_a[start:start + held], self._b[start:start + held],
+                              reference)
+
+
+def relative_paths(log_a: np.ndarray, b: np.ndarray, reference: int) -> np.ndarray:
+    """
+    Return the ``cur_from_reference`` of consecutive frames from their inter-frame steps.
+
+    :param log_a: ``log_scale + i theta`` of each frame's ``cur_from_prev`` (the first, the
+        step into the first frame, is not used)
+    :param b: ``tx + i ty`` of each frame's ``cur_from_prev``
+    :param reference: the row the paths are relative to
+    :return: Nx4 float64 ``(log_scale, theta, tx, ty)``
+    """
+    log_a, b = log_a.copy(), b.copy()
+    log_a[0] = b[0] = 0.0
+    log_path = np.cumsum(log_a)
+    scale = np.exp(log_path)
+    offset = scale * np.cumsum(b / scale)
+    log_relative = log_path - log_path[reference]
+    offset_relative = offset - (scale / scale[reference]) * offset[reference]
+    result = np.empty((len(log_a), 4))
+    result[:, 0], result[:, 1] = log_relative.real, log_relative.imag
+    result[:, 2], result[:, 3] = offset_relative.real, offset_relative.imag
+    return result
