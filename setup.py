@@ -36,6 +36,7 @@ setup(
         'console_scripts': [
             'stabilizer_demo = stabilizer_ros.demo:main',
             'stabilizer_benchmark = stabilizer_ros.benchmark:main',
+            'stabilizer_flight_benchmark = stabilizer_ros.flight_benchmark:main',
             'stabilizer_node = stabilizer_ros.node:main',
             'stabilizer_node_benchmark = stabilizer_ros.node_benchmark:main',
             'stabilizer_soak = stabilizer_ros.soak:main',

@@ -67,6 +67,7 @@ from .geometry import Center, image_center, Motion
 PARAMETERS = ('scale', 'theta', 'tx', 'ty')
 LOW_COMPONENTS = 5
 MIN_FIT_INLIERS = 10
+JOLT_EXCESS = 2.0  # pixels an output frame step may exceed the input's before it is a jolt
 STILL_SIGNAL = 1e-6  # std below which a path series counts as still (pixels or rad)
 _FIT_CORNERS = 400
 _FIT_QUALITY = 0.01
@@ -187,6 +188,22 @@ def jitter(derived: Sequence[Motion], optimal: Sequence[Motion],
     return float(np.sqrt(np.mean(np.sum(changes ** 2, axis=1))))
 
 
+def step_jitter(derived: Sequence[Motion], optimal: Sequence[Motion]) -> float:
+    """
+    Return the RMS translational jitter of a stream's frame steps against the optimal ones.
+
+    The form of :func:`jitter` for streams too long for a path from their first frame: with
+    both paths given as their ``cur_from_prev`` steps, ``e_j - e_(j-1)`` is, to first order in
+    the step, the difference of the steps' translations.
+
+    :param derived: the step each frame shows, one per frame
+    :param optimal: the intended step of each frame, as many
+    :return: RMS difference of the steps' translations, pixels
+    """
+    changes = np.array([(d.tx - o.tx, d.ty - o.ty) for d, o in zip(derived, optimal)])
+    return float(np.sqrt(np.mean(np.sum(changes ** 2, axis=1))))
+
+
 def rmse(estimated: Sequence[float], truth: Sequence[float]) -> float:
     """
     Return the root mean square error of estimates against the truth.
@@ -259,6 +276,31 @@ def fit_homography(source: np.ndarray, target: np.ndarray) -> Optional[np.ndarra
         ``MIN_FIT_INLIERS`` tracks support it
     :raises ValueError: when the frames differ in size
     """
+    pairs = tracked_pairs(source, target)
+    if pairs is None:
+        return None
+    matrix, mask = cv2.findHomography(*pairs, cv2.RANSAC, _FIT_RANSAC_THRESHOLD, maxIters=2000,
+                                      confidence=0.995)
+    if matrix is None or mask is None or int(mask.sum()) < MIN_FIT_INLIERS \
+            or abs(matrix[2, 2]) < 1e-12:
+        return None
+    return matrix / matrix[2, 2]
+
+
+def tracked_pairs(source: np.ndarray,
+                  target: np.ndarray) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """
+    Track corners of ``source`` into ``target``: the point pairs the fitted metrics use.
+
+    Corners (``goodFeaturesToTrack``) are tracked with pyramidal Lucas-Kanade and kept when
+    tracking back lands within 1 pixel.
+
+    :param source: uint8 grey, BGR or BGRA image (uint16 grey is scaled to 8 bits)
+    :param target: image of the same size
+    :return: Nx2 float32 points in ``source`` and in ``target``, or None when fewer than
+        ``MIN_FIT_INLIERS`` were tracked
+    :raises ValueError: when the frames differ in size
+    """
     first, second = _grey8(source), _grey8(target)
     if first.shape != second.shape:
         raise ValueError(f'frames of different sizes: {first.shape} and {second.shape}')
@@ -278,13 +320,72 @@ def fit_homography(source: np.ndarray, target: np.ndarray) -> Optional[np.ndarra
         (error < _FIT_FORWARD_BACKWARD_LIMIT)
     if good.sum() < MIN_FIT_INLIERS:
         return None
-    matrix, mask = cv2.findHomography(corners.reshape(-1, 2)[good], forward.reshape(-1, 2)[good],
-                                      cv2.RANSAC, _FIT_RANSAC_THRESHOLD, maxIters=2000,
-                                      confidence=0.995)
-    if matrix is None or mask is None or int(mask.sum()) < MIN_FIT_INLIERS \
-            or abs(matrix[2, 2]) < 1e-12:
-        return None
-    return matrix / matrix[2, 2]
+    return corners.reshape(-1, 2)[good], forward.reshape(-1, 2)[good]
+
+
+def frame_step(source: np.ndarray, target: np.ndarray) -> float:
+    """
+    Return how far a frame step moves the picture: the largest corner displacement, pixels.
+
+    A similarity is fitted (RANSAC ``estimateAffinePartial2D``, 3 pixel threshold) to the
+    :func:`tracked_pairs` of the two frames; the step is the largest distance it moves one of
+    the four image corners.
+
+    :param source: the earlier frame
+    :param target: the next frame, same size
+    :return: pixels, NaN when no similarity could be fitted
+    """
+    pairs = tracked_pairs(source, target)
+    if pairs is None:
+        return math.nan
+    matrix, mask = cv2.estimateAffinePartial2D(*pairs, method=cv2.RANSAC,
+                                               ransacReprojThreshold=_FIT_RANSAC_THRESHOLD)
+    if matrix is None or mask is None or int(mask.sum()) < MIN_FIT_INLIERS:
+        return math.nan
+    height, width = source.shape[:2]
+    corners = np.array([[0, 0], [width - 1, 0], [0, height - 1], [width - 1, height - 1]],
+                       dtype=np.float64)
+    moved = corners @ matrix[:, :2].T + matrix[:, 2]
+    return float(np.max(np.linalg.norm(moved - corners, axis=1)))
+
+
+class StepMeter:
+    """Collect the :func:`frame_step` of every consecutive pair of a stream."""
+
+    def __init__(self) -> None:
+        """Start an empty measurement."""
+        self._previous: Optional[np.ndarray] = None
+        self.steps: List[float] = []
+
+    def add(self, frame: np.ndarray) -> None:
+        """
+        Add the next frame.
+
+        :param frame: uint8 grey, BGR or BGRA image (uint16 grey is scaled to 8 bits)
+        """
+        grey = _grey8(frame)
+        if self._previous is not None:
+            self.steps.append(frame_step(self._previous, grey))
+        self._previous = grey
+
+
+def jolt_count(input_steps: Sequence[float], output_steps: Sequence[float],
+               excess: float = JOLT_EXCESS) -> int:
+    """
+    Count the output steps that exceed the input's step at the same frame by ``excess``.
+
+    A stabilizer may move the picture less than the camera did, never much more: a step it
+    adds is a jolt (a clamp giving the jitter back at once, a filter overshooting). Pairs
+    where either step could not be fitted do not count.
+
+    :param input_steps: :func:`frame_step` of each input pair
+    :param output_steps: :func:`frame_step` of each output pair, as many
+    :param excess: pixels an output step may exceed the input's by
+    :return: the number of jolts
+    """
+    before = np.asarray(input_steps, dtype=np.float64)
+    after = np.asarray(output_steps, dtype=np.float64)
+    return int(np.sum(after > before + excess))
 
 
 def scale_and_distortion(homography: np.ndarray) -> Tuple[float, float]:

@@ -220,3 +220,105 @@ def _texture(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
         else:
             cv2.circle(scene, (x, y), size // 2, colour, -1)
     return scene
+
+
+class ForwardFlight:
+    """
+    A forward flight of any length: the camera zooms into the scene without end.
+
+    The scene is self-similar about its centre (a log-polar texture: the same pattern on
+    every octave of radius), so a steady zoom-in can go on for hours while each frame is
+    rendered exactly; a featureless disc hides the vanishing point, where the pattern would
+    alias. The intended path zooms in by ``zoom_rate`` a frame, pans back and forth and
+    rolls gently; drone jitter (vibration, roll wobble, noise) is added. The truth is kept as
+    inter-frame motions, which stay bounded however long the flight is.
+    """
+
+    def __init__(self, width: int = 160, height: int = 120, fps: float = 30.0,
+                 zoom_rate: float = 0.005, jitter_px: float = 1.5, seed: int = 1) -> None:
+        """
+        Lay out the flight.
+
+        :param width: frame width in pixels
+        :param height: frame height in pixels
+        :param fps: frame rate
+        :param zoom_rate: the intended zoom-in a frame, as a fraction
+        :param jitter_px: amplitude of the translational jitter, pixels
+        :param seed: random seed; the same seed gives the same flight
+        """
+        self.width, self.height, self.fps = width, height, fps
+        self._log_zoom = math.log1p(zoom_rate)
+        rng = np.random.default_rng(seed)
+        self._jitter = [(column, size, rng.uniform(0.15, 0.45), rng.uniform(0, 2 * math.pi))
+                        for column, size in ((1, 0.003), (2, jitter_px), (3, jitter_px))
+                        for _ in range(3)]
+        self._noise_bank = [rng.normal(0.0, 1.0, (height, width, 3)).astype(np.float32)
+                            for _ in range(_NOISE_FIELDS)]
+        self._texture = _texture(64, 256, rng).astype(np.float32)
+        ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
+        self._pixels = (xs - (width - 1) / 2.0, ys - (height - 1) / 2.0)
+        self._vanishing_radius = 0.12 * min(width, height)
+
+    def intended(self, index: int) -> np.ndarray:
+        """
+        Return the intended ``(log_scale, theta, tx, ty)`` of the scene in frame ``index``.
+
+        :param index: frame number
+        :return: the intended camera pose, scene to image
+        """
+        seconds = index / self.fps
+        return np.array([index * self._log_zoom, 0.02 * math.sin(2 * math.pi * seconds / 40.0),
+                         0.15 * self.width * math.sin(2 * math.pi * seconds / 30.0),
+                         0.1 * self.height * math.sin(2 * math.pi * seconds / 47.0)])
+
+    def true(self, index: int) -> np.ndarray:
+        """
+        Return the true ``(log_scale, theta, tx, ty)``: the intended pose plus the jitter.
+
+        :param index: frame number
+        :return: the camera pose the frame was rendered with
+        """
+        pose = self.intended(index)
+        for column, size, frequency, phase in self._jitter:
+            pose[column] += size / 2.0 * math.sin(2 * math.pi * frequency * index + phase)
+        return pose
+
+    def frame(self, index: int) -> np.ndarray:
+        """
+        Render one frame.
+
+        :param index: frame number
+        :return: HxWx3 uint8 image
+        """
+        log_scale, theta, tx, ty = self.true(index)
+        radius, angle = cv2.cartToPolar(self._pixels[0] - np.float32(tx),
+                                        self._pixels[1] - np.float32(ty))
+        octave = np.log2(np.maximum(radius, 1e-3)) - np.float32(log_scale / math.log(2.0))
+        map_x = (octave - np.floor(octave)) * np.float32(64.0)
+        map_y = np.mod(angle - np.float32(theta), np.float32(2 * math.pi)) \
+            * np.float32(256.0 / (2 * math.pi))
+        image = cv2.remap(self._texture, map_x, map_y, cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_WRAP)
+        disc = np.clip((radius - self._vanishing_radius) / 4.0, 0.0, 1.0)[..., None]
+        image = image * disc + 128.0 * (1.0 - disc) + self._noise_bank[index % _NOISE_FIELDS]
+        return np.clip(image, 0, 255).astype(np.uint8)
+
+
+def pose_step(previous: np.ndarray, current: np.ndarray) -> Motion:
+    """
+    Return ``cur_from_prev`` between two poses given as ``(log_scale, theta, tx, ty)``.
+
+    A pose maps the scene to the image as ``x - c = exp(log_scale) R(theta) q + t``, so the
+    step is ``x' - c = a (x - c - t) + t'`` with ``a`` the change of scale and roll; it stays
+    exact however large the poses' scales have grown.
+
+    :param previous: the earlier pose
+    :param current: the later pose
+    :return: the inter-frame motion
+    """
+    scale = math.exp(current[0] - previous[0])
+    turn = current[1] - previous[1]
+    cos, sin = scale * math.cos(turn), scale * math.sin(turn)
+    tx, ty = previous[2], previous[3]
+    return Motion(scale, turn, current[2] - (cos * tx - sin * ty),
+                  current[3] - (sin * tx + cos * ty))
