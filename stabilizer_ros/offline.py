@@ -50,6 +50,8 @@ class OfflineRun:
         self.stabilizer = Stabilizer(config)
         self.itf_before = metrics.ItfMeter()
         self.itf_after = metrics.ItfMeter()
+        self.steps_before = metrics.StepMeter()
+        self.steps_after = metrics.StepMeter()
         self.per_frame: List[Dict[str, Any]] = []
         self.seconds: List[float] = []
         self.originals: Dict[int, np.ndarray] = {}
@@ -72,6 +74,7 @@ class OfflineRun:
         frames = self.stabilizer.push(image, stamp)
         self.seconds.append(time.perf_counter() - start)
         self.itf_before.add(image)
+        self.steps_before.add(image)
         if self._keep_originals:
             self.originals[index] = image
         return self._record(frames)
@@ -90,6 +93,7 @@ class OfflineRun:
             self._frozen_run = self._frozen_run + 1 if frame.freeze.frozen else 0
             self._frozen_total += int(frame.freeze.frozen)
             self.itf_after.add(frame.image)
+            self.steps_after.add(frame.image)
             self._frames.append((frame.index, frame.freeze.frozen, frame.path, frame.intention,
                                  frame.path.then(frame.correction)))
             self.per_frame.append(_frame_record(frame))
@@ -112,6 +116,7 @@ class OfflineRun:
             'itf_before': _number(self.itf_before.value),
             'itf_after': _number(self.itf_after.value),
             'jitter_attenuation': _number(self._jitter_attenuation()),
+            'jolts': metrics.jolt_count(self.steps_before.steps, self.steps_after.steps),
             'fps': _number(1.0 / median if median > 0 else math.nan),
             'frozen': frozen,
             'frozen_by_reason': dict(Counter(item['reason'] for item in frozen)),
@@ -174,6 +179,8 @@ def summary_lines(report: Dict[str, Any]) -> List[str]:
         f'{show(report["itf_after"], " dB")}',
         f'jitter attenuation     {show(report["jitter_attenuation"])} (stabilized / measured '
         'path, both against the intention)',
+        f'jolts                  {report["jolts"]} (output frame steps over the input\'s by '
+        f'more than {metrics.JOLT_EXCESS:g} px)',
         f'processing             {show(report["fps"])} frames/s (core, median)',
     ]
 

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from stabilizer_ros.core import metrics, Motion
+from stabilizer_ros.core import image_center, metrics, Motion
 
 
 def test_psnr_of_identical_images_is_infinite():
@@ -112,3 +112,27 @@ def test_rmse_hand_case():
     assert metrics.rmse([1.0, 2.0, 3.0], [1.0, 2.0, 5.0]) == pytest.approx(math.sqrt(4.0 / 3.0))
     assert metrics.rmse([1, -1], [0, 0]) == pytest.approx(1.0)
     assert metrics.rmse([0.5], [0.5]) == 0.0
+
+
+def test_frame_step_is_the_largest_corner_displacement(shaky_vga_frames):
+    """A known shift and roll of a textured frame is measured at the corners, in pixels."""
+    image = shaky_vga_frames[0]
+    height, width = image.shape[:2]
+    motion = Motion(1.0, 0.01, 6.0, -4.0)
+    moved = cv2.warpAffine(image, motion.matrix(image_center(width, height))[:2],
+                           (width, height), borderMode=cv2.BORDER_REFLECT)
+    corners = np.array([[0, 0], [width - 1, 0], [0, height - 1], [width - 1, height - 1]], float)
+    matrix = motion.matrix(image_center(width, height))
+    expected = np.linalg.norm(corners @ matrix[:2, :2].T + matrix[:2, 2] - corners, axis=1).max()
+    assert metrics.frame_step(image, moved) == pytest.approx(expected, abs=0.3)
+    meter = metrics.StepMeter(max_side=320)
+    for frame in (image, moved, moved):
+        meter.add(frame)
+    assert meter.steps[0] == pytest.approx(expected, abs=0.6)
+    assert meter.steps[1] == pytest.approx(0.0, abs=0.3)
+
+
+def test_jolt_count_counts_only_steps_well_over_the_input():
+    """A jolt is an output step more than 2 px over the input's; unfitted pairs do not count."""
+    assert metrics.jolt_count([1.0, 5.0, 3.0, math.nan], [3.5, 5.0, 1.0, 9.0]) == 1
+    assert metrics.jolt_count([1.0, 1.0], [4.0]) == 1

@@ -350,11 +350,24 @@ def frame_step(source: np.ndarray, target: np.ndarray) -> float:
 
 
 class StepMeter:
-    """Collect the :func:`frame_step` of every consecutive pair of a stream."""
+    """
+    Collect the :func:`frame_step` of every consecutive pair of a stream, in full-size pixels.
 
-    def __init__(self) -> None:
-        """Start an empty measurement."""
+    Frames are tracked on a copy whose longer side is at most ``max_side`` (the steps are
+    scaled back), so the meter costs little beside the stabilizer. A pair of different sizes
+    (a new segment) has no step: NaN.
+    """
+
+    def __init__(self, max_side: int = 640) -> None:
+        """
+        Start an empty measurement.
+
+        :param max_side: longest side the frames are tracked at, pixels
+        """
+        self._max_side = max_side
         self._previous: Optional[np.ndarray] = None
+        self._shape: Optional[Tuple[int, ...]] = None
+        self._factor = 1.0
         self.steps: List[float] = []
 
     def add(self, frame: np.ndarray) -> None:
@@ -364,8 +377,17 @@ class StepMeter:
         :param frame: uint8 grey, BGR or BGRA image (uint16 grey is scaled to 8 bits)
         """
         grey = _grey8(frame)
+        if grey.shape != self._shape:
+            self._shape = grey.shape
+            self._factor = min(1.0, self._max_side / max(grey.shape))
+            if self._previous is not None:
+                self.steps.append(math.nan)
+            self._previous = None
+        if self._factor < 1.0:
+            grey = cv2.resize(grey, None, fx=self._factor, fy=self._factor,
+                              interpolation=cv2.INTER_AREA)
         if self._previous is not None:
-            self.steps.append(frame_step(self._previous, grey))
+            self.steps.append(frame_step(self._previous, grey) / self._factor)
         self._previous = grey
 
 
@@ -379,12 +401,14 @@ def jolt_count(input_steps: Sequence[float], output_steps: Sequence[float],
     where either step could not be fitted do not count.
 
     :param input_steps: :func:`frame_step` of each input pair
-    :param output_steps: :func:`frame_step` of each output pair, as many
+    :param output_steps: :func:`frame_step` of each output pair (only the pairs both
+        have count, as when a run was interrupted before its last outputs)
     :param excess: pixels an output step may exceed the input's by
     :return: the number of jolts
     """
-    before = np.asarray(input_steps, dtype=np.float64)
-    after = np.asarray(output_steps, dtype=np.float64)
+    count = min(len(input_steps), len(output_steps))
+    before = np.asarray(input_steps[:count], dtype=np.float64)
+    after = np.asarray(output_steps[:count], dtype=np.float64)
     return int(np.sum(after > before + excess))
 
 
