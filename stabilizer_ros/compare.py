@@ -46,9 +46,11 @@ from .offline import open_video_writer, ToolError
 OURS, PAPER, VIDSTAB_FFMPEG, DESHAKE, VIDSTAB_PY = (
     'stabilizer_ros', 'stabilizer_ros (paper)', 'ffmpeg vid.stab', 'ffmpeg deshake',
     'vidstab (python)')
-TOOLS = (OURS, PAPER, VIDSTAB_FFMPEG, DESHAKE, VIDSTAB_PY)
+DELAYS = (0, 1, 3, 6)  # intention.window_after of the delay sweep, beside the default 11
+DELAY_TOOLS = tuple(f'{OURS}, delay {delay}' for delay in DELAYS)
+TOOLS = (OURS,) + DELAY_TOOLS + (PAPER, VIDSTAB_FFMPEG, DESHAKE, VIDSTAB_PY)
 PAPER_SETTINGS = {'estimation.scale': 1.0, 'compensation.border': 'black',
-                  'compensation.zoom': 1.0}
+                  'compensation.zoom': 1.0, 'intention.filter': 'moving_average'}
 SMOOTHING = 11  # frames each side, as the paper's window
 FFMPEG_REPEATS = 3  # a short clip's pass less its decode is small: take a median
 VIDSTAB_PY_WINDOW = 2 * SMOOTHING + 1
@@ -340,7 +342,8 @@ def run_vidstab_python(python: str, clip: Clip, folder: Path) -> Tuple[Result, L
 # -- scoring --------------------------------------------------------------------------------
 
 
-def score(clip: Clip, result: Result, outputs: List[np.ndarray], region: float) -> None:
+def score(clip: Clip, result: Result, outputs: List[np.ndarray], region: float,
+          input_steps: Sequence[float]) -> None:
     """
     Fill in a result's metrics from its output frames.
 
@@ -351,16 +354,32 @@ def score(clip: Clip, result: Result, outputs: List[np.ndarray], region: float) 
     :param result: the result to fill in
     :param outputs: the tool's output frames, one per input frame
     :param region: central region of the central ITF
+    :param input_steps: the input's frame steps (:class:`metrics.StepMeter`), for the jolts
     """
-    stream, cropping = StreamMeter(region), metrics.CroppingMeter()
+    stream, cropping, steps = StreamMeter(region), metrics.CroppingMeter(), metrics.StepMeter()
     for index, output in enumerate(outputs):
         stream.add(output)
+        steps.add(output)
         if index < len(clip.frames):
             cropping.add(clip.frames[index], output)
     result.values = {**stream.values(), 'cropping_ratio': cropping.cropping_ratio,
-                     'distortion': cropping.distortion}
+                     'distortion': cropping.distortion,
+                     'jolts': metrics.jolt_count(input_steps, steps.steps)}
     if clip.truth is not None:
         result.values['jitter_attenuation'] = jitter_attenuation(clip, cropping)
+
+
+def input_steps(clip: Clip) -> List[float]:
+    """
+    Return the input's frame steps, which every tool's jolts are counted against.
+
+    :param clip: the clip
+    :return: one :func:`metrics.frame_step` per consecutive pair, pixels
+    """
+    meter = metrics.StepMeter()
+    for frame in clip.frames:
+        meter.add(frame)
+    return meter.steps
 
 
 def input_values(clip: Clip, region: float) -> Dict[str, float]:
@@ -445,6 +464,8 @@ class Comparison:
         :return: the runs, in table order
         """
         yield OURS, lambda: run_ours(clip, {})
+        for delay, tool in zip(DELAYS, DELAY_TOOLS):
+            yield tool, lambda delay=delay: run_ours(clip, {'intention.window_after': delay})
         yield PAPER, lambda: run_ours(clip, PAPER_SETTINGS)
         decode: Dict[str, Tuple[float, float]] = {}
 
@@ -473,6 +494,7 @@ class Comparison:
         """
         entry: Dict[str, Any] = {'size': clip.size, 'frames': len(clip.frames),
                                  'input': input_values(clip, self.region), 'tools': {}}
+        steps = input_steps(clip)
         for tool, thunk in self.runs(clip):
             print(f'  {clip.name}: {tool} ...', file=progress, flush=True)
             try:
@@ -482,7 +504,7 @@ class Comparison:
                 continue
             if len(outputs) != len(clip.frames) and not result.note:
                 result.note = f'{len(outputs)} frames out of {len(clip.frames)}'
-            score(clip, result, outputs, self.region)
+            score(clip, result, outputs, self.region, steps)
             entry['tools'][tool] = {'frames': result.frames, 'seconds': result.seconds,
                                     'cpu_seconds': result.cpu_seconds, 'fps': result.fps,
                                     **result.values, 'note': result.note}
@@ -528,28 +550,29 @@ def table_lines(report: Dict[str, Any], region: float) -> List[str]:
     :param region: central region, for the header
     :return: the lines
     """
-    header = (f'{"clip / tool":<34}{"fps":>8}{"ms/frame":>9}{"cpu ms":>8}{"ITF":>7}'
+    header = (f'{"clip / tool":<36}{"fps":>8}{"ms/frame":>9}{"cpu ms":>8}{"ITF":>7}'
               f'{f"ITF {region:.0%}":>8}{"stab T":>7}{"stab R":>7}{"crop":>6}{"dist":>6}'
-              f'{"J att":>7}')
+              f'{"J att":>7}{"jolts":>6}')
     lines = [header, '-' * len(header)]
     for name, entry in report.items():
         lines.append(f'{name} ({entry["size"]}, {entry["frames"]} frames)')
         rows = [('input', entry['input'])] + list(entry['tools'].items())
         for tool, values in rows:
             if 'error' in values:
-                lines.append(f'  {tool:<32}error: {values["error"]}')
+                lines.append(f'  {tool:<34}error: {values["error"]}')
                 continue
             frames = values.get('frames')
             per_frame = (values['seconds'] / frames * 1e3) if frames else None
             cpu = (values['cpu_seconds'] / frames * 1e3) if frames else None
             lines.append(
-                f'  {tool:<32}{_cell(values.get("fps"), 1):>8}{_cell(per_frame):>9}'
+                f'  {tool:<34}{_cell(values.get("fps"), 1):>8}{_cell(per_frame):>9}'
                 f'{_cell(cpu):>8}{_cell(values.get("itf")):>7}'
                 f'{_cell(values.get("itf_central")):>8}'
                 f'{_cell(values.get("stability_translation")):>7}'
                 f'{_cell(values.get("stability_rotation")):>7}'
                 f'{_cell(values.get("cropping_ratio")):>6}{_cell(values.get("distortion")):>6}'
                 f'{_cell(values.get("jitter_attenuation")):>7}'
+                f'{values.get("jolts", "-"):>6}'
                 + (f'  ({values["note"]})' if values.get('note') else ''))
     return lines
 

@@ -211,5 +211,6 @@ def freeze_values(frame: Any, frozen_run: int, frozen_total: int) -> Tuple[Tuple
         ('inliers', str(frame.estimate.inliers)),
         ('inlier_ratio', f'{frame.estimate.inlier_ratio:.3f}'),
         ('frozen_run', str(frozen_run)), ('frozen_total', str(frozen_total)),
-        ('index', str(frame.index)),
+        ('index', str(frame.index)), ('step', frame.step_source),
+        ('reference', str(frame.reference)),
     )

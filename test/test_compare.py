@@ -36,8 +36,12 @@ def test_every_tool_on_the_generated_clip(tmp_path, capsys):
         for key in compare.METRIC_KEYS + ('jitter_attenuation',):
             assert values[key] is not None and math.isfinite(values[key]), (name, key)
         assert 0 < values['cropping_ratio'] <= 1 and 0 < values['distortion'] <= 1
+    for name in compare.DELAY_TOOLS:
+        assert tools[name]['frames'] == 40
+        assert tools[name]['itf_central'] > clip['input']['itf_central'] + 1.0, name
     ours = tools[compare.OURS]
     assert ours['itf_central'] > clip['input']['itf_central'] + 3.0
+    assert ours['jolts'] <= tools[compare.PAPER]['jolts']
     assert ours['jitter_attenuation'] < 0.3
     assert tools[compare.PAPER]['cropping_ratio'] > 0.99  # no zoom
     goal = report['goals']['generated_320x240']
@@ -53,7 +57,8 @@ def test_missing_tools_are_skipped_with_what_to_install(tmp_path, capsys):
     assert 'apt-get install ffmpeg' in skipped[compare.VIDSTAB_FFMPEG]
     assert skipped[compare.DESHAKE] == skipped[compare.VIDSTAB_FFMPEG]
     assert "'numpy<2'" in skipped[compare.VIDSTAB_PY]
-    assert set(report['clips']['generated_320x240']['tools']) == {compare.OURS, compare.PAPER}
+    assert set(report['clips']['generated_320x240']['tools']) == {
+        compare.OURS, compare.PAPER, *compare.DELAY_TOOLS}
     assert report['goals'] == {}
     assert 'skipped ffmpeg vid.stab: ffmpeg not found' in capsys.readouterr().out
 
@@ -62,8 +67,10 @@ def test_jitter_attenuation_of_the_input_itself_is_one(tmp_path):
     """Scored as its own output, the input keeps all its jitter: the ratio is 1."""
     clip = compare.generated_clip(tmp_path, 40, 320, 240)
     result = compare.Result(frames=40)
-    compare.score(clip, result, [np.copy(frame) for frame in clip.frames], 0.8)
+    compare.score(clip, result, [np.copy(frame) for frame in clip.frames], 0.8,
+                  compare.input_steps(clip))
     assert result.values['jitter_attenuation'] == pytest.approx(1.0, abs=0.02)
+    assert result.values['jolts'] == 0
     assert result.values['cropping_ratio'] == pytest.approx(1.0, abs=1e-3)
 
 
@@ -75,7 +82,7 @@ def test_jitter_attenuation_sees_a_fixed_zoom_as_no_jitter(tmp_path):
     zoom = cv2.getRotationMatrix2D(center, 0.0, 1.1)
     zoomed = [cv2.warpAffine(frame, zoom, (320, 240)) for frame in clip.frames]
     result = compare.Result(frames=40)
-    compare.score(clip, result, zoomed, 0.8)
+    compare.score(clip, result, zoomed, 0.8, compare.input_steps(clip))
     assert result.values['cropping_ratio'] == pytest.approx(1 / 1.1, abs=0.01)
     assert result.values['jitter_attenuation'] == pytest.approx(1.0, abs=0.05)
 

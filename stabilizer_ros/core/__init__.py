@@ -9,8 +9,10 @@ Geometry convention, followed by every module:
 - A :class:`Motion` is a similarity about the image centre ``c = ((w-1)/2, (h-1)/2)``:
   ``x_to - c = scale * R(theta) @ (x_from - c) + (tx, ty)``, with
   ``R(theta) = [[cos, -sin], [sin, cos]]``, so zoom and roll do not leak into tx and ty.
-- ``inter_frame`` is ``cur_from_prev``; ``path`` and ``intention`` are ``cur_from_first``
-  (cumulative from the first frame of the stream); ``correction`` is ``stabilized_from_raw``;
+- ``inter_frame`` and ``step`` are ``cur_from_prev``; ``path`` and ``intention`` are
+  ``cur_from_reference`` and ``intended_from_reference``, relative to a reference frame that
+  moves on every ``REFERENCE_SPAN`` frames; the filter itself works on the window's steps,
+  relative to the frame it filters; ``correction`` is ``stabilized_from_raw``;
   ``warp`` is the 2x3 ``output_from_input`` matrix handed to ``cv2.warpAffine``.
 - The filter works on ``(log_scale, theta, tx, ty)``.
 """
