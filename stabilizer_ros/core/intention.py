@@ -2,7 +2,7 @@
 
 from dataclasses import dataclass
 import functools
-from typing import Any, Callable, List, Tuple
+from typing import Any, Callable, Optional, Tuple
 
 import cv2
 import numpy as np
@@ -100,6 +100,8 @@ class CropAwareIntention:
         self._inverse = np.linalg.inv(self._system)
         self._coupling = quadratic[2:, :2].T.copy()
         self._trend = _line_end_weights(self.horizon)
+        self._tube: Optional[Tube] = None
+        self._tube_unit = np.ones(4)
 
     def intention(self, paths: np.ndarray, position: int, past: np.ndarray,
                   tube: Tube) -> np.ndarray:
@@ -114,9 +116,7 @@ class CropAwareIntention:
         :return: the intended ``(log_scale, theta, tx, ty)``; minus the path it is the
             correction, since the path of the frame is zero
         """
-        # A tube of zero width (no zoom to crop) pins the intention to the path.
-        unit = np.maximum(np.array((tube.log_scale, tube.theta, *tube.translation(0.0, 0.0))),
-                          _NARROWEST_TUBE)
+        unit = self._unit(tube)
         target = (self._target(paths, position) / unit).T
         trend, slope = self._trend @ target.T
         band = np.minimum(np.maximum(1.0 - _PAN_NARROWING * self.horizon * np.abs(slope),
@@ -128,6 +128,15 @@ class CropAwareIntention:
         room = np.array(tube.translation(*zoom_roll)) / unit[2:, None]
         solution[2:] = self._inside(free[2:], target[2:], room, trend[2:], band[2:])
         return solution[:, 0] * unit
+
+    def _unit(self, tube: Tube) -> np.ndarray:
+        """Return the tube's half-widths, the unit of each parameter (kept per tube)."""
+        if tube is not self._tube:
+            # A tube of zero width (no zoom to crop) pins the intention to the path.
+            self._tube, self._tube_unit = tube, np.maximum(
+                np.array((tube.log_scale, tube.theta, *tube.translation(0.0, 0.0))),
+                _NARROWEST_TUBE)
+        return self._tube_unit
 
     def _inside(self, free: np.ndarray, target: np.ndarray, room: Any, trend: np.ndarray,
                 band: np.ndarray) -> np.ndarray:
@@ -147,22 +156,26 @@ class CropAwareIntention:
         return np.minimum(np.maximum(solution, low), high)
 
     def _pinned(self, free: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-        pinned: List[int] = []
-        walls: List[float] = []
+        pinned = np.zeros(self.horizon, dtype=bool)
+        walls = np.zeros(self.horizon)
         solution = free
         for _ in range(self.horizon):
             below, above = low - solution, solution - high
-            worst = int(np.argmax(np.maximum(below, above)))
-            if max(below[worst], above[worst]) <= 1e-12:
+            outside = np.maximum(below, above)
+            worst = outside.max()
+            if worst <= 1e-12:
                 break
-            pinned.append(worst)
-            walls.append(low[worst] if below[worst] > 0 else high[worst])
-            columns = self._inverse[:, pinned]
-            shift = np.array(walls) - free[pinned]
-            if len(pinned) == 1:
-                solution = free + columns[:, 0] * (shift[0] / columns[worst, 0])
+            added = outside >= _PIN_SHARE * worst
+            pinned |= added
+            walls[added] = np.where(below[added] > 0, low[added], high[added])
+            indices = np.flatnonzero(pinned)
+            columns = self._inverse[:, indices]
+            shift = walls[indices] - free[indices]
+            if len(indices) == 1:
+                solution = free + columns[:, 0] * (shift[0] / columns[indices[0], 0])
             else:
-                fixed = cv2.solve(columns[pinned], shift.reshape(-1, 1), flags=cv2.DECOMP_LU)[1]
+                fixed = cv2.solve(columns[indices], shift.reshape(-1, 1),
+                                  flags=cv2.DECOMP_LU)[1]
                 solution = free + columns @ fixed.ravel()
         return solution
 
@@ -185,6 +198,8 @@ _FOLLOW = 4e-6
 _END_BAND = 0.1
 _PAN_NARROWING = 1.0
 _NARROWEST_TUBE = 1e-9
+# Each round pins the frames at least this share as far outside as the furthest one.
+_PIN_SHARE = 0.5
 
 
 def _differences(horizon: int, stencil: Tuple[float, ...]) -> np.ndarray:
