@@ -21,7 +21,7 @@ the frames a node was there to take (the rest are reported). Should this test's 
 pause longer than ``flush_timeout`` (a loaded machine), the node rightly flushes there; such
 flushes are accepted only after a measured pause, and reported.
 
-``test_short_soak_at_720p`` is the CI form of ``stabilizer_soak``.
+``test_short_soak_at_vga`` is the CI form of ``stabilizer_soak``.
 """
 
 from collections import Counter
@@ -1122,11 +1122,18 @@ def test_raw_image_parsing_reads_what_rclpy_serializes():
             frame_id, 12_000_000_345, 'rgb8', 7, 5, digest(image.tobytes()))
 
 
-def test_short_soak_at_720p():
-    """stabilizer_soak, CI form: 1280x720 bgr8 at 30 fps for 21 s, all out, RSS flat."""
+def test_short_soak_at_vga():
+    """
+    stabilizer_soak, CI form: 640x480 bgr8 at 30 fps for 21 s, all out, RSS flat.
+
+    VGA, not 720p: a CI machine of this kind measured 8 ms for one 720p warpAffine (the
+    reference figure is 3 ms), and there neither this package nor its previous release keeps
+    up with 720p at 30 fps; the test asserts the behaviour (every frame out, memory flat) at a
+    load every machine of the kind carries. ``stabilizer_soak`` measures 720p and more.
+    """
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
     run = subprocess.run(
-        [sys.executable, '-m', 'stabilizer_ros.soak', '--size', '1280x720', '--fps', '30',
+        [sys.executable, '-m', 'stabilizer_ros.soak', '--size', '640x480', '--fps', '30',
          '--minutes', '0.35', '--interval', '4'], env=env, capture_output=True, text=True,
         timeout=240)
     print(run.stdout[-3000:])
