@@ -19,6 +19,7 @@ import pytest
 
 from stabilizer_ros.core.synthetic import ShakySequence
 from stabilizer_ros.demo import write_bag
+from stabilizer_ros.evaluate import read_video_file
 
 BIN = Path(sys.executable).parent
 MARKER = '.stabilizer_demo'  # the file by which the demo knows a folder it wrote
@@ -196,13 +197,7 @@ def test_ffv1_output_has_three_channels(clip, tmp_path):
     described = {item['name']: item for item in probe['pixel_formats']}[stream['pix_fmt']]
     assert stream['codec_name'] == 'ffv1'
     assert described['nb_components'] == 3 and described['flags']['alpha'] == 0
-    capture = cv2.VideoCapture(str(tmp_path / 'out.mkv'))
-    frames = []
-    while True:
-        ok, frame = capture.read()
-        if not ok:
-            break
-        frames.append(frame)
+    frames, _ = read_video_file(tmp_path / 'out.mkv')
     assert len(frames) == 30 and frames[0].shape == (120, 160, 3)
     raw = 30 * 160 * 120 * 3
     assert (tmp_path / 'out.mkv').stat().st_size < raw

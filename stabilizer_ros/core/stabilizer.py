@@ -285,11 +285,13 @@ class Stabilizer:
         position = len(segment.steps) - 1 - len(segment.pending)
         paths = segment.steps.paths(position)
         if segment.smoother is None:
-            wanted = intention_at(paths, position, self._config.intention)
+            intended = intention_at(paths, position, self._config.intention)
         else:
-            wanted = segment.smoother.intention(paths, position, _past(segment, paths, position),
-                                                segment.compensator.tube)
-        correction, warp = segment.compensator.warp_for(Motion.from_vector(wanted))
+            intended = segment.smoother.intention(
+                paths, position, _past(segment, paths, position), segment.compensator.tube)
+        # The frame's own path is the identity, so its intention is the wanted correction.
+        wanted = Motion.from_vector(intended)
+        correction, warp = segment.compensator.warp_for(wanted)
         segment.corrections.append(correction)
         filtered = time.perf_counter()
         image = segment.compensator.apply(frame.image, warp)
@@ -299,7 +301,7 @@ class Stabilizer:
             image=image, index=frame.index, stamp=frame.stamp,
             inter_frame=frame.estimate.motion, estimate=frame.estimate, freeze=frame.freeze,
             step=frame.step, step_source=frame.step_source, reference=frame.reference,
-            path=frame.path, intention=frame.path.then(Motion.from_vector(wanted)),
+            path=frame.path, intention=frame.path.then(wanted),
             correction=correction, warp=warp)
 
 
