@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any, Callable, Dict, List, Optional, TextIO
+from typing import Any, Callable, Dict, List, Optional, TextIO, Tuple
 
 import cv2
 import numpy as np
@@ -149,8 +149,10 @@ def _frame_record(frame: StabilizedFrame) -> Dict[str, Any]:
 
     return {'index': frame.index, 'stamp': frame.stamp, 'frozen': frame.freeze.frozen,
             'reason': frame.freeze.reason, 'inliers': frame.estimate.inliers,
-            'inter_frame': values(frame.inter_frame), 'measured': values(frame.path),
-            'intention': values(frame.intention), 'correction': values(frame.correction)}
+            'inter_frame': values(frame.inter_frame), 'step': values(frame.step),
+            'step_source': frame.step_source, 'reference': frame.reference,
+            'measured': values(frame.path), 'intention': values(frame.intention),
+            'correction': values(frame.correction)}
 
 
 def _number(value: float) -> Optional[float]:
@@ -213,14 +215,15 @@ def write_plot(report: Dict[str, Any], path: Path) -> None:
 
     frames = report['per_frame']
     index = [r['index'] for r in frames]
+    measured, intended = _from_first_reference(frames)
     figure, axes = pyplot.subplots(4, 1, figsize=(10, 9), sharex=True)
     units = {'scale': '', 'theta': ' (rad)', 'tx': ' (px)', 'ty': ' (px)'}
+    frozen = [position for position, r in enumerate(frames) if r['frozen']]
     for axis, name in zip(axes, _PARAMETERS):
-        axis.plot(index, [r['measured'][name] for r in frames], label='measured path', lw=1)
-        axis.plot(index, [r['intention'][name] for r in frames], label='motion intention',
+        axis.plot(index, [getattr(m, name) for m in measured], label='measured path', lw=1)
+        axis.plot(index, [getattr(m, name) for m in intended], label='motion intention',
                   lw=1.5)
-        frozen = [r for r in frames if r['frozen']]
-        axis.scatter([r['index'] for r in frozen], [r['measured'][name] for r in frozen],
+        axis.scatter([index[p] for p in frozen], [getattr(measured[p], name) for p in frozen],
                      color='red', s=12, zorder=3, label='frozen frame')
         axis.set_ylabel(name + units[name])
         axis.grid(alpha=0.3)
@@ -230,6 +233,26 @@ def write_plot(report: Dict[str, Any], path: Path) -> None:
     figure.tight_layout()
     figure.savefig(path, dpi=90)
     pyplot.close(figure)
+
+
+def _from_first_reference(frames: List[Dict[str, Any]]) -> Tuple[List[Motion], List[Motion]]:
+    """
+    Chain the report's measured path and intention onto the first frame's reference.
+
+    The core reports both relative to a reference frame that moves on, so that an unbounded
+    stream stays bounded; a plot of one finished clip reads better as one curve. Where the
+    reference moves on (or a new segment starts), the new reference frame is placed where the
+    previous frame's path and its step take it.
+    """
+    measured: List[Motion] = []
+    intended: List[Motion] = []
+    offset = Motion()
+    for position, record in enumerate(frames):
+        if position and record['reference'] != frames[position - 1]['reference']:
+            offset = measured[-1].then(Motion(**record['step']))
+        measured.append(offset.then(Motion(**record['measured'])))
+        intended.append(offset.then(Motion(**record['intention'])))
+    return measured, intended
 
 
 def open_video_writer(path: Path, fps: float, size: tuple) -> Any:
