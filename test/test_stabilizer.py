@@ -9,7 +9,7 @@ import pytest
 from stabilizer_ros.core import image_center, Motion, Stabilizer, StabilizerConfig
 from stabilizer_ros.core import metrics
 from stabilizer_ros.core.stabilizer import STAGES
-from stabilizer_ros.core.synthetic import ShakySequence
+from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
 
 
 def configured(**values):
@@ -358,3 +358,18 @@ def test_stage_seconds_count_frames_flushed_by_a_segment_break(shaky_small_frame
                               stamp)
     assert len(flushed) == 4
     assert stabilizer.stage_seconds['warp'] > 0.0 and stabilizer.stage_seconds['filter'] > 0.0
+
+
+def test_causal_output_holds_still_through_a_freeze(run_stabilizer):
+    """At delay 0 a repeated frame predicts no motion: the output stops with the input."""
+    sequence = ShakySequence(320, 240, 70, seed=9, bursts=[FreezeBurst(40, 20, Motion())])
+    outputs = run_stabilizer(sequence, configured(intention__window_after=0))
+    repeated = [frame for frame in outputs if frame.freeze.reason == 'repeated_frame']
+    assert len(repeated) == 20
+    center = image_center(sequence.width, sequence.height)
+    corners = np.array([[0.0, 0.0], [319.0, 0.0], [0.0, 239.0], [319.0, 239.0]])
+    for previous, frame in zip(repeated[1:], repeated[2:]):
+        # The same input image twice: the output moves by the change of the correction alone.
+        change = previous.correction.inverse().then(frame.correction).matrix(center)
+        moved = corners @ change[:2, :2].T + change[:2, 2] - corners
+        assert np.abs(moved).max() < 0.25, frame.index

@@ -185,7 +185,12 @@ class CropAwareIntention:
         if len(visible) == self.horizon:
             return visible
         last = position + len(visible) - 1
-        anchor, slope = _line_end(paths[max(0, last - max(self._before, 1)):last + 1])
+        if last > 0 and np.array_equal(paths[last], paths[last - 1]):
+            # A repeated frame (the path did not move): nothing new arrives, so predict stillness
+            # rather than carry the earlier motion on through the freeze.
+            anchor, slope = paths[last], np.zeros(4)
+        else:
+            anchor, slope = _line_end(paths[max(0, last - max(self._before, 1)):last + 1])
         ahead = np.arange(1, self.horizon - len(visible) + 1, dtype=np.float64)[:, None]
         return np.vstack((visible, anchor + ahead * slope))
 
