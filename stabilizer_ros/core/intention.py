@@ -71,15 +71,17 @@ class CropAwareIntention:
     The intended path that stays inside what the crop can hide: a constrained smoothing.
 
     For the frame being output, the intention over a horizon of ``1 + max(window_before,
-    window_after)`` frames minimises its squared velocity and acceleration subject to every
-    correction staying inside the :class:`Tube`, and to the end of the horizon lying near
-    the trend of the measured path (a line fitted through the horizon). So it holds still
-    while the crop can absorb the motion and follows a pan without lagging; the band the end
-    must lie in narrows as the pan gets faster. Each parameter is measured in units of its
-    tube, so one set of weights holds for any frame size. The past is the intention already
-    output, so the path goes on smoothly from it; frames of the horizon beyond
-    ``window_after`` are predicted with a constant-velocity line through the last
-    ``window_before`` measured frames. Every delay runs the same machinery; a longer delay
+    window_after)`` frames minimises its squared velocity and acceleration, plus a very weak
+    pull towards the measured path (it recentres the correction over seconds while the camera
+    is still), subject to every correction staying inside the :class:`Tube`, and to the end
+    of the horizon lying near the trend of the measured path (a line fitted through the
+    horizon). So it holds still while the crop can absorb the motion and follows a pan
+    without lagging; the band the end must lie in narrows as the pan gets faster. Each
+    parameter is measured in units of its tube, so one set of weights holds for any frame
+    size. The past is the intention already output, so the path goes on smoothly from it;
+    frames of the horizon beyond ``window_after`` are predicted with a constant-velocity line
+    through the last ``window_before`` measured frames (none after a repeated frame). Every
+    delay runs the same machinery; a longer delay
     sees more of the truth. Corrections that would leave the tube are pinned to its wall and
     the rest is solved again, so the intention bends early instead of being clamped late.
     """
