@@ -18,6 +18,10 @@ BAG_METADATA = 'metadata.yaml'
 VIDEO_SUFFIXES = ('.avi', '.mkv', '.mov', '.mp4', '.m4v', '.webm', '.mpg', '.mpeg', '.wmv')
 
 
+class ToolError(Exception):
+    """A problem with the user's input or options, reported without a traceback."""
+
+
 def parse_size(text: str, low: int = MIN_SIDE, high: int = MAX_SIDE) -> Tuple[int, int]:
     """
     Read ``WIDTHxHEIGHT``.

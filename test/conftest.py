@@ -3,7 +3,7 @@
 import pytest
 
 from stabilizer_ros.core import Motion, Stabilizer
-from stabilizer_ros.core.synthetic import Drop, FreezeBurst, ShakySequence
+from stabilizer_ros.evaluation.synthetic import Drop, FreezeBurst, ShakySequence
 
 SMALL_WIDTH, SMALL_HEIGHT = 320, 240
 

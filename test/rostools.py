@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
-from stabilizer_ros import conversions
+from stabilizer_ros.bridge import conversions
 
 
 def private_domain_id() -> int:

@@ -15,10 +15,11 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
-from stabilizer_ros import bag_tool, conversions
+from stabilizer_ros.bridge import conversions
+from stabilizer_ros.cli import ToolError
 from stabilizer_ros.core import Motion, Stabilizer, StabilizerConfig
-from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
-from stabilizer_ros.offline import ToolError
+from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
+from stabilizer_ros.offline import stabilize_bag as bag_tool
 
 ROS2 = get_typestore(Stores.ROS2_JAZZY)
 ROS1 = get_typestore(Stores.ROS1_NOETIC)
@@ -190,7 +191,7 @@ def test_interrupted_run_leaves_a_valid_bag(tmp_path):
     """SIGINT mid-run exits 130 and leaves a closed bag holding the frames done."""
     long = ShakySequence(320, 240, 600, seed=2)
     write_ros2_bag(tmp_path / 'in', long)
-    process = subprocess.Popen([sys.executable, '-m', 'stabilizer_ros.bag_tool',
+    process = subprocess.Popen([sys.executable, '-m', 'stabilizer_ros.offline.stabilize_bag',
                                 str(tmp_path / 'in'), str(tmp_path / 'out')],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                env=dict(os.environ, PYTHONUNBUFFERED='1'))

@@ -18,8 +18,8 @@ import cv2
 import numpy as np
 import pytest
 
-from stabilizer_ros.core.synthetic import ShakySequence
-from stabilizer_ros.demo import write_bag
+from stabilizer_ros.evaluation.synthetic import ShakySequence
+from stabilizer_ros.offline.demo import write_bag
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

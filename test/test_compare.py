@@ -6,7 +6,7 @@ import shutil
 
 import numpy as np
 import pytest
-from stabilizer_ros import compare
+from stabilizer_ros.evaluation import compare
 
 HAVE_FFMPEG = shutil.which('ffmpeg') is not None
 SMALL = ['--frames', '40', '--generated-size', '320x240']

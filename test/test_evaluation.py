@@ -9,9 +9,10 @@ import pytest
 from rosbags.rosbag2 import Writer
 from rosbags.typesys import get_typestore, Stores
 
-from stabilizer_ros import evaluate
-from stabilizer_ros.core import image_center, IntentionConfig, metrics, Motion
+from stabilizer_ros.core import image_center, IntentionConfig, Motion
 from stabilizer_ros.core.intention import intention_at
+from stabilizer_ros.evaluation import evaluate
+from stabilizer_ros.evaluation import metrics
 
 ROS2 = get_typestore(Stores.ROS2_JAZZY)
 WIDTH, HEIGHT = 320, 240

@@ -45,11 +45,11 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rostools import image_message, private_domain_id, RosHarness, set_stamp, wait_until
 from sensor_msgs.msg import CompressedImage, Image
-from stabilizer_ros import conversions
+from stabilizer_ros.bench.soak import NodeProcess
+from stabilizer_ros.bridge import conversions
 from stabilizer_ros.core import Motion, Stabilizer
 from stabilizer_ros.core.estimation import STATUS_FIRST_FRAME
-from stabilizer_ros.core.synthetic import Drop, FreezeBurst, ShakySequence
-from stabilizer_ros.soak import NodeProcess
+from stabilizer_ros.evaluation.synthetic import Drop, FreezeBurst, ShakySequence
 
 WIDTH, HEIGHT = 320, 240
 NOMINAL_FPS = 60.0
@@ -1138,7 +1138,7 @@ def test_short_soak_in_ci_form():
     """
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
     run = subprocess.run(
-        [sys.executable, '-m', 'stabilizer_ros.soak', '--size', '320x240', '--fps', '30',
+        [sys.executable, '-m', 'stabilizer_ros.bench.soak', '--size', '320x240', '--fps', '30',
          '--minutes', '0.35', '--interval', '4'], env=env, capture_output=True, text=True,
         timeout=240)
     print(run.stdout[-3000:])

@@ -3,9 +3,9 @@
 import math
 import tracemalloc
 
+from stabilizer_ros.bench.flight_benchmark import attenuation, largest_value
 from stabilizer_ros.core import Stabilizer, StabilizerConfig
-from stabilizer_ros.core.synthetic import ForwardFlight
-from stabilizer_ros.flight_benchmark import attenuation, largest_value
+from stabilizer_ros.evaluation.synthetic import ForwardFlight
 
 FPS = 30.0
 MINUTE = int(60 * FPS)

@@ -6,7 +6,8 @@ import cv2
 import numpy as np
 import pytest
 
-from stabilizer_ros.core import image_center, metrics, Motion
+from stabilizer_ros.core import image_center, Motion
+from stabilizer_ros.evaluation import metrics
 
 
 def test_psnr_of_identical_images_is_infinite():

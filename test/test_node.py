@@ -10,11 +10,11 @@ import pytest
 from rclpy.parameter import Parameter
 from rostools import image_message, RosHarness, wait_until
 from sensor_msgs.msg import Image
-from stabilizer_ros import conversions
+from stabilizer_ros.bridge import conversions
+from stabilizer_ros.bridge.settings import all_specs, load_params_file, Settings
 from stabilizer_ros.core import Motion, Stabilizer, StabilizerConfig
-from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
-from stabilizer_ros.node import StabilizerNode
-from stabilizer_ros.settings import all_specs, load_params_file, Settings
+from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
+from stabilizer_ros.ros.node import StabilizerNode
 import yaml
 
 WIDTH, HEIGHT = 320, 240

@@ -6,11 +6,11 @@ import pytest
 from rclpy.parameter import Parameter
 from rostools import image_message, RosHarness, wait_until
 from sensor_msgs.msg import Image
-from stabilizer_ros import bag_tool
+from stabilizer_ros.bridge.settings import Settings
 from stabilizer_ros.core import Motion
-from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
-from stabilizer_ros.node import StabilizerNode
-from stabilizer_ros.settings import Settings
+from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
+from stabilizer_ros.offline import stabilize_bag as bag_tool
+from stabilizer_ros.ros.node import StabilizerNode
 
 from test_bag_tool import read_topics, TOPIC, write_ros2_bag
 

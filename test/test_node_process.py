@@ -11,9 +11,9 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
 from rostools import image_message, private_domain_id, RosHarness, wait_until
 from sensor_msgs.msg import Image
-from stabilizer_ros import conversions
-from stabilizer_ros.core.synthetic import ShakySequence
-from stabilizer_ros.node_benchmark import node_command
+from stabilizer_ros.bench.node_benchmark import node_command
+from stabilizer_ros.bridge import conversions
+from stabilizer_ros.evaluation.synthetic import ShakySequence
 
 ROOT = Path(__file__).resolve().parents[1]
 

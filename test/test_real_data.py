@@ -6,7 +6,8 @@ from pathlib import Path
 import cv2
 import pytest
 from rosbags.rosbag2 import Reader
-from stabilizer_ros import bag_tool, video_tool
+from stabilizer_ros.offline import stabilize_bag as bag_tool
+from stabilizer_ros.offline import stabilize_video as video_tool
 
 from test_bag_tool import write_ros2_bag
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from stabilizer_ros.core import image_center, Motion, Stabilizer, StabilizerConfig
-from stabilizer_ros.core import metrics
 from stabilizer_ros.core.stabilizer import STAGES
-from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
+from stabilizer_ros.evaluation import metrics
+from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 
 
 def configured(**values):

@@ -7,9 +7,9 @@ import cv2
 import numpy as np
 import pytest
 
-from stabilizer_ros import sweep
-from stabilizer_ros.core import metrics, Motion, StabilizerConfig
-from stabilizer_ros.core.synthetic import FreezeBurst, ShakySequence
+from stabilizer_ros.core import Motion, StabilizerConfig
+from stabilizer_ros.evaluation import metrics, sweep
+from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 
 
 @pytest.mark.parametrize('window', [11, 3])

@@ -3,7 +3,7 @@
 import pytest
 
 from stabilizer_ros.core import Motion
-from stabilizer_ros.core.synthetic import Drop, FreezeBurst, ShakySequence
+from stabilizer_ros.evaluation.synthetic import Drop, FreezeBurst, ShakySequence
 
 
 @pytest.mark.parametrize('bursts, drops', [

@@ -3,8 +3,9 @@
 import cv2
 import pytest
 
-from stabilizer_ros import benchmark, demo
+from stabilizer_ros.bench import benchmark
 from stabilizer_ros.core.stabilizer import STAGES
+from stabilizer_ros.offline import demo
 
 
 @pytest.fixture(autouse=True)

@@ -17,9 +17,9 @@ import sys
 import cv2
 import pytest
 
-from stabilizer_ros.core.synthetic import ShakySequence
-from stabilizer_ros.demo import write_bag
-from stabilizer_ros.evaluate import read_video_file
+from stabilizer_ros.evaluation.evaluate import read_video_file
+from stabilizer_ros.evaluation.synthetic import ShakySequence
+from stabilizer_ros.offline.demo import write_bag
 
 BIN = Path(sys.executable).parent
 MARKER = '.stabilizer_demo'  # the file by which the demo knows a folder it wrote

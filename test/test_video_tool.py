@@ -4,9 +4,9 @@ import io
 
 import cv2
 import pytest
-from stabilizer_ros import video_tool
-from stabilizer_ros.core.synthetic import ShakySequence
-from stabilizer_ros.offline import ToolError
+from stabilizer_ros.cli import ToolError
+from stabilizer_ros.evaluation.synthetic import ShakySequence
+from stabilizer_ros.offline import stabilize_video as video_tool
 
 
 @pytest.fixture(scope='module')

@@ -8,10 +8,10 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import cv2
 
-from .cli import check_paths, input_problem, output_problem
-from .offline import (Emitted, OfflineRun, open_video_writer, Progress, run_tool, SideBySide,
-                      to_bgr8, ToolError, VIDEO_CODECS)
-from .settings import Settings
+from .run import Emitted, OfflineRun, Progress, run_tool, SideBySide
+from ..bridge.settings import Settings
+from ..cli import check_paths, input_problem, output_problem, ToolError
+from ..evaluation.video_io import open_video_writer, to_bgr8, VIDEO_CODECS
 
 
 def stabilize_video(source: Path, destination: Path, settings: Optional[Settings] = None,
@@ -28,7 +28,7 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
     :param side_by_side: write original | stabilized instead of the stabilized frames alone
     :param overwrite: replace an existing destination
     :param progress_stream: where the progress bar goes (shown only on a terminal)
-    :return: the report (see :meth:`stabilizer_ros.offline.OfflineRun.report`)
+    :return: the report (see :meth:`stabilizer_ros.offline.run.OfflineRun.report`)
     :raises ToolError: when the input is missing or cannot be read, or the output is the
         input, lies in a missing folder or exists
     """

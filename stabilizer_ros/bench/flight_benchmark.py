@@ -1,7 +1,7 @@
 """
 Benchmark a long forward flight: the stabilizer must hold at its end as at its start.
 
-A generated flight (:class:`~stabilizer_ros.core.synthetic.ForwardFlight`) zooms in by 0.5 %
+A generated flight (:class:`~stabilizer_ros.evaluation.synthetic.ForwardFlight`) zooms in by 0.5 %
 a frame, pans and rolls with drone jitter, for as many minutes as asked. Every minute it
 prints the jitter attenuation against the truth, the largest value any output frame carries
 (path, intention, correction, warp), the filter stage's median time and the process's RSS.
@@ -16,9 +16,10 @@ from typing import Dict, List, Optional, Sequence
 import cv2
 import numpy as np
 
-from .cli import int_type, INTERRUPTED, size_type
-from .core import metrics, Motion, StabilizedFrame, Stabilizer, StabilizerConfig
-from .core.synthetic import ForwardFlight, pose_step
+from ..cli import int_type, INTERRUPTED, size_type
+from ..core import Motion, StabilizedFrame, Stabilizer, StabilizerConfig
+from ..evaluation import metrics
+from ..evaluation.synthetic import ForwardFlight, pose_step
 
 
 def attenuation(flight: ForwardFlight, corrections: Dict[int, Motion], first: int,

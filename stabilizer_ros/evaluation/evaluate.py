@@ -5,7 +5,7 @@ ORIGINAL and STABILIZED are each a video file or ``BAG:TOPIC``: a ROS 1 ``.bag``
 ROS 2 bag directory, and a ``sensor_msgs/Image`` or ``CompressedImage`` topic in it. For both
 videos it prints the ITF (full frame and central region) and the translation and rotation
 stability scores, and for the stabilized one the cropping ratio and distortion
-(:mod:`stabilizer_ros.core.metrics` defines each). Frame i of the stabilized video is paired
+(:mod:`stabilizer_ros.evaluation.metrics` defines each). Frame i of the stabilized video is paired
 with frame i of the original; when both are bags, frames are paired by header stamp instead,
 so a dropped message does not shift every later pair.
 """
@@ -22,9 +22,9 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.typesys import get_typestore, Stores
 
-from .cli import bag_problem, check_paths, first_line, INTERRUPTED
-from .conversions import compressed_to_array, image_to_array
-from .core import metrics
+from . import metrics
+from ..bridge.conversions import compressed_to_array, image_to_array
+from ..cli import bag_problem, check_paths, first_line, INTERRUPTED
 
 BAG_SUFFIXES = ('.bag', '.db3', '.mcap')
 IMAGE_TYPE = 'sensor_msgs/msg/Image'

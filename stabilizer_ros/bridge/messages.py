@@ -12,7 +12,7 @@ from typing import Any, Callable, Dict
 import numpy as np
 
 from . import conversions
-from .core import image_center, Motion, StabilizedFrame
+from ..core import image_center, Motion, StabilizedFrame
 
 MOTION_TOPICS = ('motion_intention', 'motion_measured', 'correction')
 

@@ -22,11 +22,12 @@ from rosbags.convert import convert, ConverterError
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
-from . import conversions
-from .cli import BAG_METADATA, bag_problem, check_paths, first_line, output_problem
-from .messages import frame_messages, MessageClasses, MOTION_TOPICS
-from .offline import Emitted, OfflineRun, Progress, run_tool, SideBySide, ToolError
-from .settings import NODE_NAME, Settings
+from .run import Emitted, OfflineRun, Progress, run_tool, SideBySide
+from ..bridge import conversions
+from ..bridge.messages import frame_messages, MessageClasses, MOTION_TOPICS
+from ..bridge.settings import NODE_NAME, Settings
+from ..cli import (BAG_METADATA, bag_problem, check_paths, first_line, output_problem,
+                   ToolError)
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -206,7 +207,7 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
     :param video: side-by-side video to write, or None
     :param overwrite: replace an existing destination
     :param progress_stream: where the progress bar goes (shown only on a terminal)
-    :return: the report (see :meth:`stabilizer_ros.offline.OfflineRun.report`)
+    :return: the report (see :meth:`stabilizer_ros.offline.run.OfflineRun.report`)
     :raises ToolError: on a missing input or one that is not a bag, an output that is, holds
         or lies in the input, an existing output, or a bad topic choice
     """

@@ -7,9 +7,9 @@ On every clip, in one run: this package with its defaults and with the paper's s
 paper's window), ffmpeg's ``deshake`` with its defaults, and the ``vidstab`` Python package
 (``smoothing_window=23``, the same span) when a Python with it is found. For each it measures
 the time per frame without decoding, ITF (full frame and central region), stability scores,
-cropping ratio and distortion (:mod:`stabilizer_ros.evaluate`), and on the generated sequence
-the jitter attenuation against the ground truth. It prints one table and writes it as JSON
-and as a bar chart.
+cropping ratio and distortion (:mod:`stabilizer_ros.evaluation.evaluate`), and on the
+generated sequence the jitter attenuation against the ground truth. It prints one table and
+writes it as JSON and as a bar chart.
 
 Timing. This package is timed around ``push``/``flush`` on frames decoded beforehand, with one
 OpenCV thread. ffmpeg runs with its default threads to a null sink; the time of a decode-only
@@ -36,12 +36,14 @@ from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
-from .core import metrics, Stabilizer, StabilizerConfig
-from .core.geometry import image_center, Motion
-from .core.synthetic import ShakySequence
+from . import metrics
 from .evaluate import (EvaluationError, json_ready, read_video, read_video_file,
                        StreamMeter)
-from .offline import open_video_writer, ToolError
+from .synthetic import ShakySequence
+from .video_io import open_video_writer
+from ..cli import ToolError
+from ..core import Stabilizer, StabilizerConfig
+from ..core.geometry import image_center, Motion
 
 OURS, PAPER, VIDSTAB_FFMPEG, DESHAKE, VIDSTAB_PY = (
     'stabilizer_ros', 'stabilizer_ros (paper)', 'ffmpeg vid.stab', 'ffmpeg deshake',

@@ -21,7 +21,7 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from .cli import format_size, parse_size, sizes_type
+from ..cli import format_size, parse_size, sizes_type
 
 DISTINCT_FRAMES = 40
 
@@ -50,7 +50,7 @@ def node_command(namespace: str, *extra: str) -> List[str]:
     """
     script = Path(sys.executable).parent / 'stabilizer_node'
     program = [str(script)] if script.exists() else [sys.executable, '-m',
-                                                     'stabilizer_ros.node']
+                                                     'stabilizer_ros.ros.node']
     return program + ['--ros-args', '-r', f'__ns:={namespace}', *extra]
 
 
@@ -62,7 +62,7 @@ def camera_payloads(width: int, height: int) -> List[array.array]:
     :param height: frame height
     :return: ``DISTINCT_FRAMES`` bgr8 buffers of a generated sequence, played in a loop
     """
-    from .core.synthetic import ShakySequence
+    from ..evaluation.synthetic import ShakySequence
 
     sequence = ShakySequence(width, height, DISTINCT_FRAMES, seed=3)
     payloads = []
@@ -153,7 +153,7 @@ def run_case(size: str, fps: float, frames: int, profile: Optional[Path]) -> Dic
     with tempfile.TemporaryDirectory() as folder:
         common = ['--size', size, '--fps', str(fps), '--frames', str(frames),
                   '--namespace', namespace]
-        module = [sys.executable, '-m', 'stabilizer_ros.node_benchmark']
+        module = [sys.executable, '-m', 'stabilizer_ros.bench.node_benchmark']
         node = subprocess.Popen(node_command(namespace, '-p', 'flush_timeout:=2.0',
                                              '--log-level', 'warn'), env=env)
         sink = subprocess.Popen(module + ['--role', 'sink', '--output',

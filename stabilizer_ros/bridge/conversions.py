@@ -14,7 +14,7 @@ from typing import Any, Optional, Tuple
 import cv2
 import numpy as np
 
-from .core import FreezeDecision, Motion
+from ..core import FreezeDecision, Motion
 
 REASON_UNSUPPORTED_ENCODING = 'unsupported_encoding'
 REASON_ZERO_SIZE = 'zero_size'

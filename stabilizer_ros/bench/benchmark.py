@@ -12,10 +12,10 @@ from typing import Dict, List, Optional, Sequence
 import cv2
 import numpy as np
 
-from .cli import format_size, int_type, sizes_type
-from .core import Stabilizer, StabilizerConfig
-from .core.stabilizer import STAGES
-from .core.synthetic import ShakySequence
+from ..cli import format_size, int_type, sizes_type
+from ..core import Stabilizer, StabilizerConfig
+from ..core.stabilizer import STAGES
+from ..evaluation.synthetic import ShakySequence
 
 DEFAULT_SIZES = ('640x480', '1280x720', '1920x1080')
 

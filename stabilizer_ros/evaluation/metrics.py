@@ -62,7 +62,7 @@ from typing import Dict, Iterable, List, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
-from .geometry import Center, image_center, Motion
+from ..core.geometry import Center, image_center, Motion
 
 PARAMETERS = ('scale', 'theta', 'tx', 'ty')
 LOW_COMPONENTS = 5

@@ -4,7 +4,7 @@
 For N = 1 .. ``--max-window`` the input is stabilized with N frames before and N after each
 frame in the intention window. For every N it reports the ITF of the result and the RMSE of
 each motion parameter of its intention against the all-samples intention (the paper's eq. 11;
-:func:`stabilizer_ros.core.metrics.all_samples_intention`), plots them as the paper's Fig. 3
+:func:`stabilizer_ros.evaluation.metrics.all_samples_intention`), plots them as the paper's Fig. 3
 (ITF) and Fig. 4 (RMSE), and reports the knee: the smallest N from which every curve stays
 within a stated tolerance of the all-samples result: the ITF within ``--tolerance-db`` of the
 all-samples ITF, and each RMSE under ``--tolerance-px`` of displacement at the frame corner
@@ -27,11 +27,12 @@ from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .core import metrics, Motion, Stabilizer, StabilizerConfig
-from .core.compensation import Compensator
-from .core.stabilizer import paper_corrections
-from .core.synthetic import ShakySequence
+from . import metrics
 from .evaluate import EvaluationError, read_video_file
+from .synthetic import ShakySequence
+from ..core import Motion, Stabilizer, StabilizerConfig
+from ..core.compensation import Compensator
+from ..core.stabilizer import paper_corrections
 
 CSV_COLUMNS = ('window', 'itf') + tuple(f'rmse_{name}' for name in metrics.PARAMETERS)
 UNITS = {'scale': 'ratio', 'theta': 'rad', 'tx': 'px', 'ty': 'px'}
@@ -372,7 +373,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     :param argv: command-line arguments (``sys.argv[1:]`` by default)
     :return: process exit code
     """
-    from .cli import check_paths, input_problem, INTERRUPTED, size_type
+    from ..cli import check_paths, input_problem, INTERRUPTED, size_type
 
     summary = __doc__.strip().splitlines()[0].replace('``', '')
     parser = argparse.ArgumentParser(description=summary)

@@ -33,13 +33,13 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import remove_ros_args
 from sensor_msgs.msg import CompressedImage, Image
 
-from . import conversions
-from .cli import first_line
-from .core import StabilizedFrame, Stabilizer
-from .core.estimation import make_estimator
-from .messages import frame_messages, MessageClasses, MOTION_TOPICS
 from .parameters import descriptor
-from .settings import all_specs, NODE_NAME, read_params_document, Settings
+from ..bridge import conversions
+from ..bridge.messages import frame_messages, MessageClasses, MOTION_TOPICS
+from ..bridge.settings import all_specs, NODE_NAME, read_params_document, Settings
+from ..cli import first_line
+from ..core import StabilizedFrame, Stabilizer
+from ..core.estimation import make_estimator
 
 _LOG_INTERVAL = 5.0  # seconds between repeats of one kind of warning
 _ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last frames

@@ -17,11 +17,12 @@ from typing import Any, Dict, List, Optional, Sequence
 import cv2
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from .bag_tool import stabilize_bag, TYPESTORE
-from .cli import format_size, size_type
-from .core import metrics, Motion
-from .core.synthetic import Drop, FreezeBurst, ShakySequence
-from .offline import summary_lines, write_outputs
+from .run import summary_lines, write_outputs
+from .stabilize_bag import stabilize_bag, TYPESTORE
+from ..cli import format_size, size_type
+from ..core import Motion
+from ..evaluation import metrics
+from ..evaluation.synthetic import Drop, FreezeBurst, ShakySequence
 
 TOPIC = '/camera/image_raw'
 DEFAULT_FOLDER = Path('stabilizer_demo_output')

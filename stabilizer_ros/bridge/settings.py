@@ -12,8 +12,8 @@ from typing import Any, Dict, Mapping, Union
 
 import yaml
 
-from .core import parameter_specs, StabilizerConfig
-from .core.config import option, Validated
+from ..core import parameter_specs, StabilizerConfig
+from ..core.config import option, Validated
 
 NODE_NAME = 'stabilizer'
 

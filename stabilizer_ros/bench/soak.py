@@ -39,8 +39,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .cli import check_paths, int_type, parse_size
 from .node_benchmark import node_command
+from ..cli import check_paths, int_type, parse_size
 
 _WINDOW_AFTER = 11
 _FLUSH_TIMEOUT = 1.0
@@ -310,8 +310,9 @@ def _run_camera(args: argparse.Namespace, namespace: str, phases: Sequence[Tuple
     """Run the camera process through ``phases``, sampling meanwhile; return its report."""
     output = Path(folder) / f'camera_{time.monotonic_ns()}.json'
     camera = subprocess.Popen(
-        [sys.executable, '-m', 'stabilizer_ros.soak', '--role', 'camera', '--size', args.size,
-         '--cameras', str(args.nodes), '--namespace', namespace, '--output', str(output),
+        [sys.executable, '-m', 'stabilizer_ros.bench.soak', '--role', 'camera',
+         '--size', args.size, '--cameras', str(args.nodes), '--namespace', namespace,
+         '--output', str(output),
          '--phases', ','.join(f'{seconds}@{fps}' for seconds, fps in phases)], env=env)
     next_sample = time.monotonic() + args.interval
     while camera.poll() is None:

@@ -15,8 +15,8 @@ from typing import Dict, Iterator, List, Sequence, Tuple
 import cv2
 import numpy as np
 
-from .config import FreezeConfig
-from .geometry import image_center, Motion
+from ..core.config import FreezeConfig
+from ..core.geometry import image_center, Motion
 
 _NOISE_FIELDS = 7
 

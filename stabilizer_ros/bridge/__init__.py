@@ -1,0 +1,1 @@
+"""Message bridge, rclpy-free: ROS images to arrays, frames to output messages, settings."""

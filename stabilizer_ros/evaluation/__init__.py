@@ -1,0 +1,1 @@
+"""Scoring: the paper's metrics, generated sequences with their truth, evaluate, sweep, compare."""
