@@ -1,6 +1,7 @@
 # Parameters of the stabilizer node (stabilizer_ros). Every parameter, with its default.
 # Use: stabilizer_node --ros-args --params-file config/stabilizer.yaml
 # The offline tools (stabilize_bag, stabilize_video) read the same file.
+# Generated from the code by: python -m stabilizer_ros.bridge.parameter_files --write
 stabilizer:
   ros__parameters:
     estimation:
@@ -45,5 +46,7 @@ stabilizer:
     flush_timeout: 1.0
     # Subscribe image_raw/compressed (CompressedImage) instead of image_raw (Image) (read-only: needs a restart)
     input_compressed: false
+    # Most pixels (width x height) an input image may have; a larger one is refused before it is decoded (a decompression bomb) [256, 1000000000]
+    max_image_pixels: 40000000
     # Frames waiting for processing; beyond it the oldest is dropped and counted [1, 1000] (read-only: needs a restart)
     queue_size: 60

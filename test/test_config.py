@@ -11,6 +11,12 @@ SECTIONS = {'estimation': EstimationConfig, 'freeze': FreezeConfig,
             'intention': IntentionConfig, 'compensation': CompensationConfig}
 
 
+def value_of(config, name):
+    """Return the value of a dotted parameter of ``config``."""
+    section, key = name.split('.')
+    return getattr(getattr(config, section), key)
+
+
 def test_defaults_are_the_papers():
     """The default limits, window, method and model are the paper's."""
     config = StabilizerConfig()
@@ -114,8 +120,8 @@ def test_range_ends_are_inclusive():
     for name in ('freeze.max_scale', 'estimation.scale', 'intention.window_after',
                  'compensation.zoom'):
         for end in ('low', 'high'):
-            value = type(specs[name].default)(specs[name].metadata[end])
-            assert StabilizerConfig().with_values({name: value}).to_flat()[name] == value
+            value = specs[name].type(getattr(specs[name], end))
+            assert value_of(StabilizerConfig().with_values({name: value}), name) == value
 
 
 def test_with_values_changes_only_what_it_names():
@@ -127,8 +133,8 @@ def test_with_values_changes_only_what_it_names():
     assert changed.estimation.method == 'orb'
     assert changed.intention.window_after == 0
     assert original == StabilizerConfig()
-    before, after = original.to_flat(), changed.to_flat()
-    assert {name for name in before if before[name] != after[name]} == {
+    assert {name for name in parameter_specs()
+            if value_of(original, name) != value_of(changed, name)} == {
         'freeze.max_scale', 'estimation.method', 'intention.window_after'}
     assert original.with_values({}) == original
 
@@ -158,25 +164,23 @@ def test_int_is_coerced_to_float_for_float_fields():
     assert type(FreezeConfig(max_rotation=1).max_rotation) is float
 
 
-def test_to_flat_uses_every_dotted_parameter_name():
-    """to_flat has exactly the dotted names of parameter_specs, holding the current values."""
+def test_specs_name_every_field_by_its_dotted_name():
+    """parameter_specs has exactly the dotted names of the sections' fields, with defaults."""
     specs = parameter_specs()
-    flat = StabilizerConfig().to_flat()
-    assert set(flat) == set(specs)
     expected_names = {f'{section}.{spec.name}' for section, section_type in SECTIONS.items()
                       for spec in dataclasses.fields(section_type)}
     assert set(specs) == expected_names
-    assert all(flat[name] == spec.default for name, spec in specs.items())
-    changed = StabilizerConfig().with_values({'intention.filter': 'gaussian'}).to_flat()
-    assert changed['intention.filter'] == 'gaussian'
+    assert all(spec.name == name for name, spec in specs.items())
+    assert all(value_of(StabilizerConfig(), name) == spec.default
+               for name, spec in specs.items())
 
 
 def test_parameter_specs_are_self_consistent():
     """Every parameter has a description, and its default satisfies its range or choices."""
     for name, spec in parameter_specs().items():
-        meta = spec.metadata
-        assert isinstance(meta['description'], str) and meta['description'], name
-        if meta['choices'] is not None:
-            assert spec.default in meta['choices'], name
-        if meta['low'] is not None:
-            assert meta['low'] <= spec.default <= meta['high'], name
+        assert isinstance(spec.description, str) and spec.description, name
+        assert spec.check(spec.default) == spec.default, name
+        if spec.choices is not None:
+            assert spec.default in spec.choices, name
+        if spec.low is not None:
+            assert spec.low <= spec.default <= spec.high, name

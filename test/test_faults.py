@@ -48,7 +48,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from stabilizer_ros.bench.soak import NodeProcess
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.core import Motion, Stabilizer
-from stabilizer_ros.core.estimation import STATUS_FIRST_FRAME
+from stabilizer_ros.core.estimation import EstimateStatus
 from stabilizer_ros.evaluation.synthetic import Drop, FreezeBurst, ShakySequence
 
 WIDTH, HEIGHT = 320, 240
@@ -570,7 +570,7 @@ def core_outputs(timeline: Timeline) -> Tuple[Dict[int, tuple], Counter, set]:
             height, width, _, data = conversions.array_to_image_fields(frame.image, encoding)
             results[stamp] = (frame.freeze.frozen, frame.freeze.reason, encoding, width,
                               height, digest(data))
-            if frame.estimate.status == STATUS_FIRST_FRAME:
+            if frame.estimate.status == EstimateStatus.FIRST_FRAME:
                 starts.add(stamp)
 
     for entry in timeline:

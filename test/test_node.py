@@ -7,6 +7,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TransformStamped
 import numpy as np
 import pytest
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from rostools import image_message, RosHarness, wait_until
 from sensor_msgs.msg import Image
@@ -126,6 +127,23 @@ def test_parameter_change_applies_and_bad_value_is_refused(harness):
     assert node.get_parameter('freeze.max_scale').value == 1.1
     assert node.get_parameter('freeze.min_inliers').value == 12
     assert not node.set_parameters([Parameter('input_compressed', value=True)])[0].successful
+
+
+def test_change_refused_by_another_callback_is_not_applied(harness, sequence):
+    """The node applies a change only once every on-set callback accepted it (post-set)."""
+    node = start_node(harness, flush_timeout=0.3, **{'intention.window_after': 0})
+    node.add_on_set_parameters_callback(lambda parameters: SetParametersResult(
+        successful=not any(p.name == 'freeze.max_tx_ratio' for p in parameters),
+        reason='refused by another callback'))
+    result = node.set_parameters([Parameter('freeze.max_tx_ratio', value=0.001)])[0]
+    assert not result.successful and result.reason == 'refused by another callback'
+    freezes = harness.record(DiagnosticArray, 'stabilizer/freeze')
+    publisher = connect(harness, node)
+    for image, stamp in list(sequence)[:10]:
+        publisher.publish(image_message(image, stamp))
+    assert wait_until(lambda: len(freezes) == 10)
+    assert 'translation_x' not in [status_values(msg)['reason'] for msg in freezes]
+    assert node.get_parameter('freeze.max_tx_ratio').value == 0.1
 
 
 def test_parameter_change_reaches_the_core(harness, sequence):

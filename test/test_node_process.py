@@ -5,15 +5,16 @@ from pathlib import Path
 import signal
 import subprocess
 
+import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
 from rostools import image_message, private_domain_id, RosHarness, wait_until
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CompressedImage, Image
 from stabilizer_ros.bench.node_benchmark import node_command
 from stabilizer_ros.bridge import conversions
-from stabilizer_ros.evaluation.synthetic import ShakySequence
+from stabilizer_ros.evaluation.synthetic import png_bomb, ShakySequence
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,12 +35,16 @@ def call(harness: RosHarness, client, request):
     return future.result()
 
 
-def test_process_serves_parameters_and_flushes_on_sigint(harness):
+def test_process_serves_parameters_and_flushes_on_sigint(harness, tmp_path):
     """Frames flow between processes, parameters change over the service, SIGINT flushes."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
+    typos = tmp_path / 'typos.yaml'
+    typos.write_text('/**:\n  ros__parameters:\n    freeze:\n      max_scal: 1.1\n')
     process = subprocess.Popen(node_command(harness.namespace, '--params-file',
                                             str(ROOT / 'config' / 'stabilizer.yaml'),
-                                            '-p', 'flush_timeout:=30.0'),
+                                            '--params-file', str(typos),
+                                            '-p', 'flush_timeout:=30.0',
+                                            '-p', 'intention.window_afer:=3'),
                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                text=True)
     try:
@@ -68,6 +73,10 @@ def test_process_serves_parameters_and_flushes_on_sigint(harness):
 
         process.send_signal(signal.SIGINT)
         assert process.wait(timeout=30.0) == 0, process.stdout.read()
+        output = process.stdout.read()
+        for typo in ('freeze.max_scal', 'intention.window_afer'):
+            assert f"ignored parameter '{typo}'" in output, output
+        assert output.count('ignored parameter') == 2, output
         assert wait_until(lambda: len(images) == 30 and len(freezes) == 30)
         assert [conversions.stamp_seconds(m.header.stamp) for m in images] == \
             pytest.approx(list(sequence.stamps), abs=1e-9)
@@ -75,3 +84,88 @@ def test_process_serves_parameters_and_flushes_on_sigint(harness):
         if process.poll() is None:
             process.kill()
             process.wait()
+
+
+def peak_rss_mib(pid: int) -> float:
+    """Return the peak resident set size (``VmHWM``) of a process, in MiB."""
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmHWM:'):
+            return int(line.split()[1]) / 1024.0
+    raise AssertionError(f'no VmHWM for process {pid}')
+
+
+def compressed_message(data: bytes, stamp: float) -> CompressedImage:
+    """Build a CompressedImage holding PNG data."""
+    msg = CompressedImage(format='png')
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(round(stamp * 1e9), 1_000_000_000)
+    msg.data = data
+    return msg
+
+
+BOMB_SIDE = 7000  # over the default max_image_pixels: 147 MB decoded, 0.1 MB sent
+
+
+@pytest.fixture(scope='module')
+def bomb():
+    """Give a PNG bomb of BOMB_SIDE x BOMB_SIDE pixels."""
+    return png_bomb(BOMB_SIDE, BOMB_SIDE)
+
+
+@pytest.mark.parametrize('limit', [None, BOMB_SIDE * BOMB_SIDE])
+def test_decompression_bombs_leave_memory_bounded(harness, bomb, limit):
+    """
+    PNG bombs between good frames are refused unread; every good frame still comes out.
+
+    The control run allows the bomb's size, so the node decodes it and its peak memory grows by
+    the decoded size: the bounded run's check would fail without the limit.
+    """
+    extra = ['-p', 'input_compressed:=true', '-p', 'flush_timeout:=30.0']
+    if limit is not None:
+        extra += ['-p', f'max_image_pixels:={limit}']
+    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
+    process = subprocess.Popen(node_command(harness.namespace, *extra), env=env,
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        images = harness.record(Image, 'image_stabilized')
+        diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+        publisher = harness.publisher(CompressedImage, 'image_raw/compressed')
+        assert wait_until(lambda: publisher.get_subscription_count() > 0, timeout=30.0)
+        sequence = ShakySequence(320, 240, 40, seed=9)
+        good = [cv2.imencode('.png', image)[1].tobytes() for image, _ in sequence]
+        for index in range(20):
+            publisher.publish(compressed_message(good[index], index / 30))
+        assert wait_until(lambda: len(images) == 20 - 11, timeout=30.0), len(images)
+        before = peak_rss_mib(process.pid)
+        for index in range(20, 40):
+            publisher.publish(compressed_message(good[index], index / 30))
+            if index % 4 == 0:
+                publisher.publish(compressed_message(bomb, index / 30 + 0.01))
+        total = 40 if limit is None else 45
+        assert wait_until(lambda: len(images) >= total - 11, timeout=60.0), len(images)
+        growth = peak_rss_mib(process.pid) - before
+        refused = '5' if limit is None else ''
+        assert wait_until(lambda: diagnostics and status_value(
+            diagnostics[-1], 'rejected.too_many_pixels') == refused, timeout=10.0)
+        process.send_signal(signal.SIGINT)
+        assert process.wait(timeout=30.0) == 0, process.stdout.read()
+        assert wait_until(lambda: len(images) == total), (len(images), process.stdout.read())
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    decoded_mib = BOMB_SIDE * BOMB_SIDE * 3 / 2 ** 20
+    if limit is None:
+        print(f'peak RSS growth with 5 bombs refused: {growth:.1f} MiB')
+        assert growth < decoded_mib / 3, growth
+    else:
+        print(f'peak RSS growth with 5 bombs decoded: {growth:.1f} MiB')
+        assert growth > decoded_mib * 0.8, growth
+
+
+def status_value(msg: DiagnosticArray, key: str) -> str:
+    """Return one value of the node's status in a /diagnostics message ('' when absent)."""
+    for status in msg.status:
+        for pair in status.values:
+            if pair.key == key:
+                return pair.value
+    return ''

@@ -7,23 +7,39 @@ tools' rosbags messages go through the same code.
 """
 
 from dataclasses import dataclass
+from enum import StrEnum
 import math
+import struct
 import sys
-from typing import Any, Optional, Tuple
+from typing import Any, Optional, Tuple, Union
 
 import cv2
 import numpy as np
 
 from ..core import FreezeDecision, Motion
 
-REASON_UNSUPPORTED_ENCODING = 'unsupported_encoding'
-REASON_ZERO_SIZE = 'zero_size'
-REASON_BAD_STEP = 'bad_step'
-REASON_TRUNCATED = 'truncated_data'
-REASON_OVERSIZED = 'oversized_data'
-REASON_ODD_WIDTH = 'odd_width'
-REASON_UNDECODABLE = 'undecodable_compressed'
-REASON_REJECTED_BY_CORE = 'unusable_image'
+
+class RejectReason(StrEnum):
+    """Why an input message gave no frame; each is counted under its value."""
+
+    UNSUPPORTED_ENCODING = 'unsupported_encoding'
+    ZERO_SIZE = 'zero_size'
+    BAD_STEP = 'bad_step'
+    TRUNCATED = 'truncated_data'
+    OVERSIZED = 'oversized_data'
+    ODD_WIDTH = 'odd_width'
+    UNDECODABLE = 'undecodable_compressed'
+    TOO_MANY_PIXELS = 'too_many_pixels'
+    REJECTED_BY_CORE = 'unusable_image'
+    CORRUPT = 'corrupt_message'
+    INTERNAL_ERROR = 'internal_error'
+
+
+# 8K video is 7680x4320 (33.2 MP), DCI 8K 8192x4320 (35.4 MP).
+DEFAULT_MAX_PIXELS = 40_000_000
+_PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
+_JPEG_START_OF_FRAME = set(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+_JPEG_STANDALONE = set(range(0xD0, 0xD9)) | {0x01}
 
 
 @dataclass(frozen=True)
@@ -56,14 +72,14 @@ class BadImage(ValueError):
         """
         Describe the problem.
 
-        :param reason: short machine-readable name, one of this module's ``REASON_*``
+        :param reason: short machine-readable name, a :class:`RejectReason`
         :param detail: a sentence for the log
         """
         super().__init__(detail)
         self.reason = reason
 
 
-def image_to_array(msg: Any) -> np.ndarray:
+def image_to_array(msg: Any, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.ndarray:
     """
     Return the pixels of a ``sensor_msgs/Image`` as an array the core accepts.
 
@@ -71,12 +87,15 @@ def image_to_array(msg: Any) -> np.ndarray:
     (a view of the message's buffer where possible, so keep the message while it is used).
 
     :param msg: the image message
+    :param max_pixels: the most pixels an image may declare (width x height)
     :return: HxW or HxWxC uint8 or uint16 array
-    :raises BadImage: when the encoding is unsupported or the fields do not add up
+    :raises BadImage: when the encoding is unsupported, the image too large, or the fields do
+        not add up
     """
     encoding = ENCODINGS.get(msg.encoding)
+    _check_pixels(int(msg.width), int(msg.height), max_pixels)
     if encoding is None:
-        raise BadImage(REASON_UNSUPPORTED_ENCODING,
+        raise BadImage(RejectReason.UNSUPPORTED_ENCODING,
                        f'unsupported encoding {msg.encoding!r}; supported: '
                        f'{", ".join(sorted(ENCODINGS))}')
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
@@ -93,35 +112,87 @@ def image_to_array(msg: Any) -> np.ndarray:
     return pixels.reshape(shape)
 
 
+def _check_pixels(width: int, height: int, max_pixels: int) -> None:
+    if width * height > max_pixels:
+        raise BadImage(RejectReason.TOO_MANY_PIXELS,
+                       f'image declares {width}x{height} = {width * height} pixels, more than '
+                       f'max_image_pixels {max_pixels}')
+
+
+def compressed_size(data: Union[bytes, memoryview]) -> Optional[Tuple[int, int]]:
+    """
+    Read ``(width, height)`` from the header of PNG or JPEG data, without decoding it.
+
+    :param data: the file's bytes (a memoryview avoids a copy)
+    :return: the size, or None when the data is neither or its header is unreadable
+    """
+    if data[:8] == _PNG_SIGNATURE and data[12:16] == b'IHDR' and len(data) >= 24:
+        return struct.unpack('>II', data[16:24])
+    if data[:2] == b'\xff\xd8':
+        return _jpeg_size(data)
+    return None
+
+
+def _jpeg_size(data: Union[bytes, memoryview]) -> Optional[Tuple[int, int]]:
+    """Walk the JPEG markers to the first start-of-frame, which holds the size."""
+    position = 2
+    while position + 4 <= len(data):
+        if data[position] != 0xFF:
+            return None
+        marker = data[position + 1]
+        if marker == 0xFF:
+            position += 1
+            continue
+        if marker in _JPEG_STANDALONE:
+            position += 2
+            continue
+        (length,) = struct.unpack('>H', data[position + 2:position + 4])
+        if marker in _JPEG_START_OF_FRAME and position + 9 <= len(data):
+            height, width = struct.unpack('>HH', data[position + 5:position + 9])
+            return width, height
+        position += 2 + length
+    return None
+
+
 def _check_layout(msg: Any, encoding: _Encoding, height: int, width: int, step: int) -> None:
     if height <= 0 or width <= 0:
-        raise BadImage(REASON_ZERO_SIZE, f'image is {width}x{height}')
+        raise BadImage(RejectReason.ZERO_SIZE, f'image is {width}x{height}')
     if step < width * encoding.bytes_per_pixel:
-        raise BadImage(REASON_BAD_STEP, f'step {step} is less than width {width} x '
+        raise BadImage(RejectReason.BAD_STEP, f'step {step} is less than width {width} x '
                        f'{encoding.bytes_per_pixel} bytes of {msg.encoding}')
     size = len(msg.data)
     if size < step * height:
-        raise BadImage(REASON_TRUNCATED, f'data holds {size} bytes, step x height is '
+        raise BadImage(RejectReason.TRUNCATED, f'data holds {size} bytes, step x height is '
                        f'{step * height}')
     if size > step * height:
-        raise BadImage(REASON_OVERSIZED, f'data holds {size} bytes, step x height is only '
+        raise BadImage(RejectReason.OVERSIZED, f'data holds {size} bytes, step x height is only '
                        f'{step * height}')
     if encoding.to_bgr is not None and width % 2:
-        raise BadImage(REASON_ODD_WIDTH, f'{msg.encoding} needs an even width, got {width}')
+        raise BadImage(RejectReason.ODD_WIDTH, f'{msg.encoding} needs an even width, got {width}')
 
 
-def compressed_to_array(msg: Any) -> np.ndarray:
+def compressed_to_array(msg: Any, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.ndarray:
     """
-    Decode a ``sensor_msgs/CompressedImage`` (JPEG, PNG, ...) to mono8/mono16 or bgr8.
+    Decode a ``sensor_msgs/CompressedImage`` (PNG or JPEG) to mono8/mono16 or bgr8.
+
+    The size is read from the PNG or JPEG header first, so a small message that would decode
+    to gigabytes (a decompression bomb) is refused before anything is allocated.
 
     :param msg: the compressed image message
+    :param max_pixels: the most pixels the image may have (width x height)
     :return: HxW or HxWx3 array
-    :raises BadImage: when the data cannot be decoded
+    :raises BadImage: when the data is not PNG or JPEG, is too large, or cannot be decoded
     """
     data = np.frombuffer(msg.data, np.uint8)
+    size = compressed_size(memoryview(data))
+    if size is None:
+        raise BadImage(RejectReason.UNDECODABLE, f'{data.size} bytes of '
+                       f'{msg.format or "unknown format"!r} are neither PNG nor JPEG with a '
+                       'readable size (what the compressed image_transport plugin writes)')
+    _check_pixels(*size, max_pixels)
     image = cv2.imdecode(data, cv2.IMREAD_ANYCOLOR | cv2.IMREAD_ANYDEPTH) if data.size else None
     if image is None:
-        raise BadImage(REASON_UNDECODABLE, f'cannot decode {data.size} bytes of '
+        raise BadImage(RejectReason.UNDECODABLE, f'cannot decode {data.size} bytes of '
                        f'{msg.format or "unknown format"!r}')
     return image
 

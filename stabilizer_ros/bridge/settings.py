@@ -1,8 +1,9 @@
 """
 Every setting of the node and the offline tools, and the parameters file they share.
 
-The core's configuration fields (``freeze.max_scale``, ...) plus the node's own settings, with
-the same metadata the node's parameter descriptors are built from. ROS-free, so the offline
+The core's configuration fields (``freeze.max_scale``, ...) plus the node's own settings, each
+with the :class:`~stabilizer_ros.core.config.ParameterSpec` the node's parameter descriptors,
+``config/stabilizer.yaml`` and ``docs/parameters.md`` are made from. ROS-free, so the offline
 tools read ``config/stabilizer.yaml`` exactly as the node does.
 """
 
@@ -12,8 +13,9 @@ from typing import Any, Dict, Mapping, Union
 
 import yaml
 
+from .conversions import DEFAULT_MAX_PIXELS
 from ..core import parameter_specs, StabilizerConfig
-from ..core.config import option, Validated
+from ..core.config import option, ParameterSpec, spec_of, Validated
 
 NODE_NAME = 'stabilizer'
 
@@ -28,18 +30,22 @@ class NodeConfig(Validated):
     input_compressed: bool = option(False, 'Subscribe image_raw/compressed '
                                     '(CompressedImage) instead of image_raw (Image)',
                                     read_only=True)
+    max_image_pixels: int = option(DEFAULT_MAX_PIXELS, 'Most pixels (width x height) an input '
+                                   'image may have; a larger one is refused before it is '
+                                   'decoded (a decompression bomb)', low=256,
+                                   high=1_000_000_000)
     queue_size: int = option(60, 'Frames waiting for processing; beyond it the oldest is '
                              'dropped and counted', low=1, high=1000, read_only=True)
 
 
-def all_specs() -> Dict[str, Any]:
+def all_specs() -> Dict[str, ParameterSpec]:
     """
-    Return every parameter's dataclass field: the core's dotted names, then the node's.
+    Return every parameter's spec: the core's dotted names, then the node's.
 
-    :return: mapping of parameter names to :class:`dataclasses.Field`
+    :return: mapping of parameter names to specs, in declaration order
     """
     specs = dict(parameter_specs())
-    specs.update({spec.name: spec for spec in fields(NodeConfig)})
+    specs.update({each.name: spec_of(each) for each in fields(NodeConfig)})
     return specs
 
 

@@ -18,7 +18,7 @@ Geometry convention, followed by every module:
 """
 
 from .config import (CompensationConfig, EstimationConfig, FreezeConfig, IntentionConfig,
-                     parameter_specs, StabilizerConfig)
+                     parameter_specs, ParameterSpec, StabilizerConfig)
 from .estimation import MotionEstimate
 from .freeze import FreezeDecision
 from .geometry import image_center, Motion
@@ -26,6 +26,6 @@ from .stabilizer import StabilizedFrame, Stabilizer
 
 __all__ = [
     'CompensationConfig', 'EstimationConfig', 'FreezeConfig', 'FreezeDecision',
-    'IntentionConfig', 'Motion', 'MotionEstimate', 'StabilizedFrame', 'Stabilizer',
-    'StabilizerConfig', 'image_center', 'parameter_specs',
+    'IntentionConfig', 'Motion', 'MotionEstimate', 'ParameterSpec', 'StabilizedFrame',
+    'Stabilizer', 'StabilizerConfig', 'image_center', 'parameter_specs',
 ]

@@ -1,15 +1,63 @@
 """
 Validated, frozen configuration of the stabilizer.
 
-Every field carries its description and its range or choices in ``metadata``; validation, the
-node's parameter descriptors and ``config/stabilizer.yaml`` all read them, so a name such as
-``freeze.max_scale`` means one thing everywhere.
+Every field is declared with :func:`option`, which records a :class:`ParameterSpec`: its
+default, description and range or choices. Validation, the node's parameter descriptors,
+``config/stabilizer.yaml`` and ``docs/parameters.md`` are all made from these specs, so a name
+such as ``freeze.max_scale`` means one thing everywhere.
 """
 
-from dataclasses import dataclass, field, fields, replace
-from typing import Any, Dict, Iterator, Mapping, Tuple
+from dataclasses import dataclass, Field, field, fields, replace
+from typing import Any, Dict, Iterator, Mapping, Optional, Tuple
 
 Value = Any
+_SPEC = 'spec'
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One setting: its name, default, a line for users, and the values it accepts."""
+
+    name: str
+    default: Value
+    description: str
+    low: Optional[float] = None
+    high: Optional[float] = None
+    choices: Optional[Tuple[str, ...]] = None
+    read_only: bool = False
+
+    @property
+    def type(self) -> type:  # noqa: A003, the ROS descriptor's word
+        """Return the value's type: bool, int, float or str (the default's)."""
+        return type(self.default)
+
+    def named(self, name: str) -> 'ParameterSpec':
+        """
+        Return the same spec under another name (the dotted one of its section).
+
+        :param name: the new name
+        :return: the renamed spec
+        """
+        return replace(self, name=name)
+
+    def check(self, value: Value) -> Value:
+        """
+        Return ``value`` if this setting accepts it (an int is taken for a float).
+
+        :param value: the candidate value
+        :return: the value, as the setting's type
+        :raises ValueError: saying what is accepted, when it is not
+        """
+        if self.type is float and type(value) is int:
+            value = float(value)
+        if type(value) is not self.type:
+            raise ValueError(f'{self.name} must be a {self.type.__name__}, got {value!r}')
+        if self.choices is not None and value not in self.choices:
+            raise ValueError(f'{self.name} must be one of {", ".join(self.choices)}, '
+                             f'got {value!r}')
+        if self.low is not None and not self.low <= value <= self.high:
+            raise ValueError(f'{self.name} must be in [{self.low}, {self.high}], got {value!r}')
+        return value
 
 
 def option(default: Value, description: str, *, low: float = None, high: float = None,
@@ -25,35 +73,31 @@ def option(default: Value, description: str, *, low: float = None, high: float =
     :param read_only: True when a change needs a restart
     :return: the dataclass field
     """
-    metadata = {'description': description, 'low': low, 'high': high, 'choices': choices,
-                'read_only': read_only}
-    return field(default=default, metadata=metadata)
+    spec = ParameterSpec('', default, description, low, high, choices, read_only)
+    return field(default=default, metadata={_SPEC: spec})
+
+
+def spec_of(dataclass_field: Field, prefix: str = '') -> ParameterSpec:
+    """
+    Return the spec of a field declared with :func:`option`, under its full name.
+
+    :param dataclass_field: the field
+    :param prefix: its section (``freeze``), or '' for a top-level setting
+    :return: the spec, named ``prefix.field`` (or ``field``)
+    """
+    name = f'{prefix}.{dataclass_field.name}' if prefix else dataclass_field.name
+    return dataclass_field.metadata[_SPEC].named(name)
 
 
 class Validated:
-    """Mixin: check every field against its metadata after construction; ``prefix`` names it."""
+    """Mixin: check every field against its spec after construction; ``prefix`` names it."""
 
     prefix = ''
 
     def __post_init__(self) -> None:
-        for spec in fields(self):
-            value = getattr(self, spec.name)
-            if type(spec.default) is float and type(value) is int:
-                value = float(value)
-                object.__setattr__(self, spec.name, value)
-            prefix = type(self).prefix
-            _check(f'{prefix}.{spec.name}' if prefix else spec.name, value, spec)
-
-
-def _check(name: str, value: Value, spec: Any) -> None:
-    expected = type(spec.default)
-    if type(value) is not expected:
-        raise ValueError(f'{name} must be a {expected.__name__}, got {value!r}')
-    meta = spec.metadata
-    if meta['choices'] is not None and value not in meta['choices']:
-        raise ValueError(f'{name} must be one of {", ".join(meta["choices"])}, got {value!r}')
-    if meta['low'] is not None and not meta['low'] <= value <= meta['high']:
-        raise ValueError(f'{name} must be in [{meta["low"]}, {meta["high"]}], got {value!r}')
+        for each in fields(self):
+            value = spec_of(each, type(self).prefix).check(getattr(self, each.name))
+            object.__setattr__(self, each.name, value)
 
 
 @dataclass(frozen=True)
@@ -139,15 +183,6 @@ class StabilizerConfig:
             raise ValueError(f'freeze.min_inliers ({self.freeze.min_inliers}) must not exceed '
                              f'estimation.max_features ({self.estimation.max_features})')
 
-    def to_flat(self) -> Dict[str, Value]:
-        """
-        Return every value under its dotted parameter name.
-
-        :return: mapping such as ``{'freeze.max_scale': 1.06, ...}``
-        """
-        return {name: getattr(getattr(self, section), key)
-                for name, (section, key, _) in _flat_specs()}
-
     def with_values(self, values: Mapping[str, Value]) -> 'StabilizerConfig':
         """
         Return a validated copy with some dotted parameters changed.
@@ -170,16 +205,17 @@ class StabilizerConfig:
         return StabilizerConfig(**sections)
 
 
-def _flat_specs() -> Iterator[Tuple[str, Tuple[str, str, Any]]]:
+def _flat_specs() -> Iterator[Tuple[str, Tuple[str, str, ParameterSpec]]]:
     for section_name, section_type in _SECTIONS.items():
-        for spec in fields(section_type):
-            yield f'{section_name}.{spec.name}', (section_name, spec.name, spec)
+        for each in fields(section_type):
+            spec = spec_of(each, section_name)
+            yield spec.name, (section_name, each.name, spec)
 
 
-def parameter_specs() -> Dict[str, Any]:
+def parameter_specs() -> Dict[str, ParameterSpec]:
     """
-    Return the dataclass field of every dotted parameter, with its default and metadata.
+    Return the spec of every dotted parameter of the core, in declaration order.
 
-    :return: mapping of dotted names to :class:`dataclasses.Field`
+    :return: mapping of dotted names to specs
     """
     return {name: spec for name, (_, _, spec) in _flat_specs()}

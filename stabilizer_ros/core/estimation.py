@@ -2,6 +2,8 @@
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from enum import StrEnum
+import functools
 from typing import Optional, Tuple
 
 import cv2
@@ -10,11 +12,16 @@ import numpy as np
 from .config import EstimationConfig
 from .geometry import IDENTITY, image_center, Motion
 
-STATUS_OK = 'ok'
-STATUS_FIRST_FRAME = 'first_frame'
-STATUS_REPEATED = 'repeated_frame'
-STATUS_TOO_FEW_FEATURES = 'too_few_features'
-STATUS_FIT_FAILED = 'fit_failed'
+
+class EstimateStatus(StrEnum):
+    """How an estimate came about: measured, or why there is no measurement."""
+
+    OK = 'ok'
+    FIRST_FRAME = 'first_frame'
+    REPEATED = 'repeated_frame'
+    TOO_FEW_FEATURES = 'too_few_features'
+    FIT_FAILED = 'fit_failed'
+
 
 _MIN_SAMPLE = {'translation': 1, 'similarity': 2, 'affine': 3}
 _LK_WINDOW = (9, 9)
@@ -36,8 +43,8 @@ class MotionEstimate:
     status: str
 
 
-FIRST_FRAME = MotionEstimate(IDENTITY, 0, 0.0, STATUS_FIRST_FRAME)
-REPEATED = MotionEstimate(IDENTITY, 0, 0.0, STATUS_REPEATED)
+FIRST_FRAME = MotionEstimate(IDENTITY, 0, 0.0, EstimateStatus.FIRST_FRAME)
+REPEATED = MotionEstimate(IDENTITY, 0, 0.0, EstimateStatus.REPEATED)
 
 
 def to_estimation_grey(image: np.ndarray, scale: float) -> np.ndarray:
@@ -148,18 +155,19 @@ class MotionEstimator(ABC):
         """Fit the model and express it at full resolution about the image centre."""
         count = len(prev_points)
         if count < _MIN_SAMPLE[self._config.model]:
-            return MotionEstimate(IDENTITY, 0, 0.0, STATUS_TOO_FEW_FEATURES), np.zeros(0, bool)
+            few = MotionEstimate(IDENTITY, 0, 0.0, EstimateStatus.TOO_FEW_FEATURES)
+            return few, np.zeros(0, bool)
         small_height, small_width = grey.shape
         full_width, full_height = self._full_size
         threshold = self._config.ransac_threshold * small_width / full_width
         matrix, inliers = fit_model(prev_points, cur_points, self._config.model, threshold)
         if matrix is None:
-            return MotionEstimate(IDENTITY, 0, 0.0, STATUS_FIT_FAILED), inliers
+            return MotionEstimate(IDENTITY, 0, 0.0, EstimateStatus.FIT_FAILED), inliers
         small = Motion.from_matrix(matrix, image_center(small_width, small_height))
         motion = Motion(small.scale, small.theta, small.tx * full_width / small_width,
                         small.ty * full_height / small_height)
         count_in = int(inliers.sum())
-        return MotionEstimate(motion, count_in, count_in / count, STATUS_OK), inliers
+        return MotionEstimate(motion, count_in, count_in / count, EstimateStatus.OK), inliers
 
 
 class KltEstimator(MotionEstimator):
@@ -186,7 +194,7 @@ class KltEstimator(MotionEstimator):
             self._points = self._detect(self._grey)
         prev_points, cur_points = self._track(grey)
         result, inliers = self._result(prev_points, cur_points, grey)
-        if result.status == STATUS_OK:
+        if result.status == EstimateStatus.OK:
             self._grey, self._points = grey, cur_points[inliers].reshape(-1, 1, 2)
             return result
         detected = self._detect(grey)
@@ -282,13 +290,31 @@ def _descriptor_detector(config: EstimationConfig) -> tuple:
         return cv2.ORB_create(nfeatures=config.max_features), cv2.NORM_HAMMING
     if config.method == 'sift':
         return cv2.SIFT_create(nfeatures=config.max_features), cv2.NORM_L2
-    surf = getattr(getattr(cv2, 'xfeatures2d', None), 'SURF_create', None)
+    check_available(config)
+    return cv2.xfeatures2d.SURF_create(), cv2.NORM_L2
+
+
+@functools.lru_cache(maxsize=None)
+def _surf_available() -> bool:
+    """Tell whether this OpenCV build has SURF (only builds with the non-free modules do)."""
+    create = getattr(getattr(cv2, 'xfeatures2d', None), 'SURF_create', None)
     try:
-        return surf(), cv2.NORM_L2
-    except (TypeError, cv2.error) as error:
+        return create is not None and create() is not None
+    except cv2.error:
+        return False
+
+
+def check_available(config: EstimationConfig) -> None:
+    """
+    Check that this OpenCV build has the method ``config.method`` names.
+
+    :param config: the estimation configuration
+    :raises ValueError: when it asks for SURF and the build lacks the non-free modules
+    """
+    if config.method == 'surf' and not _surf_available():
         raise ValueError('estimation.method surf needs an OpenCV build with the non-free '
                          'contrib modules (OPENCV_ENABLE_NONFREE); this one has none: use '
-                         'klt, orb or sift') from error
+                         'klt, orb or sift')
 
 
 def make_estimator(config: EstimationConfig) -> MotionEstimator:

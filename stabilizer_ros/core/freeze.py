@@ -2,6 +2,7 @@
 
 from collections import deque
 from dataclasses import dataclass
+from enum import StrEnum
 import math
 import statistics
 from typing import Optional, Tuple
@@ -10,16 +11,21 @@ import cv2
 import numpy as np
 
 from .config import FreezeConfig
-from .estimation import MotionEstimate, STATUS_FIRST_FRAME, STATUS_OK, STATUS_REPEATED
+from .estimation import EstimateStatus, MotionEstimate
 
-REASON_NONE = 'none'
-REASON_REPEATED = 'repeated_frame'
-REASON_STAMP_GAP = 'stamp_gap'
-REASON_TOO_FEW_INLIERS = 'too_few_inliers'
-REASON_SCALE = 'scale'
-REASON_ROTATION = 'rotation'
-REASON_TX = 'translation_x'
-REASON_TY = 'translation_y'
+
+class FreezeReason(StrEnum):
+    """Why a frame is frozen (``NONE`` when it is kept)."""
+
+    NONE = 'none'
+    REPEATED = EstimateStatus.REPEATED.value
+    STAMP_GAP = 'stamp_gap'
+    TOO_FEW_INLIERS = 'too_few_inliers'
+    SCALE = 'scale'
+    ROTATION = 'rotation'
+    TX = 'translation_x'
+    TY = 'translation_y'
+
 
 _PERIOD_HISTORY = 31
 
@@ -30,7 +36,7 @@ class FreezeDecision:
     Whether a frame is a freeze or jump, why, and the value that crossed which limit.
 
     ``reason`` is ``none`` for a kept frame, an estimation status (``too_few_features``,
-    ``fit_failed``) or one of this module's ``REASON_*`` names. ``value`` and ``limit`` are NaN
+    ``fit_failed``) or a :class:`FreezeReason`. ``value`` and ``limit`` are NaN
     when no limit was involved.
     """
 
@@ -40,7 +46,7 @@ class FreezeDecision:
     limit: float = math.nan
 
 
-KEPT = FreezeDecision(False, REASON_NONE)
+KEPT = FreezeDecision(False, FreezeReason.NONE)
 
 
 def mean_abs_difference(grey: np.ndarray, previous: np.ndarray) -> float:
@@ -90,17 +96,17 @@ class FreezeDetector:
         :return: the decision
         """
         gap = self._gap_in_periods(stamp)
-        if estimate.status == STATUS_FIRST_FRAME:
+        if estimate.status == EstimateStatus.FIRST_FRAME:
             return KEPT
-        if estimate.status == STATUS_REPEATED:
-            return FreezeDecision(True, REASON_REPEATED, difference,
+        if estimate.status == EstimateStatus.REPEATED:
+            return FreezeDecision(True, FreezeReason.REPEATED, difference,
                                   self.config.repeat_threshold)
         if gap > self.config.max_stamp_gap:
-            return FreezeDecision(True, REASON_STAMP_GAP, gap, self.config.max_stamp_gap)
-        if estimate.status != STATUS_OK:
+            return FreezeDecision(True, FreezeReason.STAMP_GAP, gap, self.config.max_stamp_gap)
+        if estimate.status != EstimateStatus.OK:
             return FreezeDecision(True, estimate.status, float(estimate.inliers))
         if estimate.inliers < self.config.min_inliers:
-            return FreezeDecision(True, REASON_TOO_FEW_INLIERS, float(estimate.inliers),
+            return FreezeDecision(True, FreezeReason.TOO_FEW_INLIERS, float(estimate.inliers),
                                   float(self.config.min_inliers))
         return self._check_limits(estimate)
 
@@ -108,13 +114,13 @@ class FreezeDetector:
         motion, config = estimate.motion, self.config
         width, height = self._size
         checks: Tuple[Tuple[str, bool, float, float], ...] = (
-            (REASON_SCALE, abs(math.log(motion.scale)) > math.log(config.max_scale),
+            (FreezeReason.SCALE, abs(math.log(motion.scale)) > math.log(config.max_scale),
              motion.scale, config.max_scale),
-            (REASON_ROTATION, abs(motion.theta) > config.max_rotation,
+            (FreezeReason.ROTATION, abs(motion.theta) > config.max_rotation,
              abs(motion.theta), config.max_rotation),
-            (REASON_TX, abs(motion.tx) > config.max_tx_ratio * width,
+            (FreezeReason.TX, abs(motion.tx) > config.max_tx_ratio * width,
              abs(motion.tx), config.max_tx_ratio * width),
-            (REASON_TY, abs(motion.ty) > config.max_ty_ratio * height,
+            (FreezeReason.TY, abs(motion.ty) > config.max_ty_ratio * height,
              abs(motion.ty), config.max_ty_ratio * height),
         )
         for reason, exceeded, value, limit in checks:

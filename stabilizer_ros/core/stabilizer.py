@@ -2,32 +2,43 @@
 
 from collections import Counter, deque
 from dataclasses import dataclass
+from enum import StrEnum
 import math
 import numbers
 import time
-from typing import Deque, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from .compensation import Compensator
 from .config import IntentionConfig, StabilizerConfig
-from .estimation import (FIRST_FRAME, make_estimator, MotionEstimate, REPEATED,
-                         STATUS_FIRST_FRAME, to_estimation_grey)
-from .freeze import FreezeDecision, FreezeDetector, mean_abs_difference, REASON_REPEATED
+from .estimation import (check_available, EstimateStatus, FIRST_FRAME, make_estimator,
+                         MotionEstimate, REPEATED, to_estimation_grey)
+from .freeze import FreezeDecision, FreezeDetector, FreezeReason, mean_abs_difference
 from .geometry import IDENTITY, Motion
 from .intention import CropAwareIntention, intention_at
 from .path import relative_paths, StepWindow
 
-BREAK_SIZE_CHANGED = 'size_changed'
 STAGES = ('prepare', 'estimate', 'filter', 'warp')
-BREAK_STAMP_BACKWARDS = 'stamp_backwards'
 # The reported path and intention start again from the identity every this many frames.
 REFERENCE_SPAN = 300
 # A failed or rejected frame steps the path by the mean of this many last kept steps.
 PREDICTION_STEPS = 5
-STEP_MEASURED = 'measured'
-STEP_PREDICTED = 'predicted'
-STEP_IDENTITY = 'identity'
+
+
+class SegmentBreak(StrEnum):
+    """Why the stream was cut into a new segment (the held frames flushed first)."""
+
+    SIZE_CHANGED = 'size_changed'
+    STAMP_BACKWARDS = 'stamp_backwards'
+
+
+class StepSource(StrEnum):
+    """Where the step a frame moves the path by comes from."""
+
+    MEASURED = 'measured'
+    PREDICTED = 'predicted'
+    IDENTITY = 'identity'
 
 
 @dataclass(frozen=True)
@@ -43,7 +54,9 @@ class StabilizedFrame:
     the reference moves on every :data:`REFERENCE_SPAN` frames, so both stay bounded on an
     unbounded stream (the filter itself never uses them). ``correction`` is
     ``stabilized_from_raw`` as applied, ``intention ∘ path⁻¹`` unless the crop clamped it;
-    ``warp`` is the 2x3 ``output_from_input`` pixel matrix, zoom included.
+    ``warp`` is the 2x3 ``output_from_input`` pixel matrix, zoom included. ``tag`` is what the
+    caller passed to :meth:`Stabilizer.push` with the frame, handed back untouched (an adapter
+    carries the message header in it, so nothing has to be kept beside the core).
     """
 
     image: np.ndarray
@@ -59,6 +72,7 @@ class StabilizedFrame:
     intention: Motion
     correction: Motion
     warp: np.ndarray
+    tag: Any = None
 
 
 @dataclass(frozen=True)
@@ -72,6 +86,7 @@ class _Pending:
     step_source: str
     reference: int
     path: Motion
+    tag: Any
 
 
 class _Segment:
@@ -161,7 +176,7 @@ class Stabilizer:
         self._config = config or StabilizerConfig()
         self._segment: Optional[_Segment] = None
         self._frames_in = 0
-        make_estimator(self._config.estimation)
+        check_available(self._config.estimation)
         self.segment_breaks: Counter = Counter()
         self.stage_seconds: Dict[str, float] = dict.fromkeys(STAGES, 0.0)
 
@@ -174,11 +189,6 @@ class Stabilizer:
     def frames_in(self) -> int:
         """Return how many frames were accepted: the index the next accepted frame gets."""
         return self._frames_in
-
-    @property
-    def held(self) -> int:
-        """Return how many accepted frames wait for their future window."""
-        return 0 if self._segment is None else len(self._segment.pending)
 
     def configure(self, config: StabilizerConfig) -> List[StabilizedFrame]:
         """
@@ -204,12 +214,13 @@ class Stabilizer:
         self._config = config
         return flushed
 
-    def push(self, image: np.ndarray, stamp: float) -> List[StabilizedFrame]:
+    def push(self, image: np.ndarray, stamp: float, tag: Any = None) -> List[StabilizedFrame]:
         """
         Add a frame; return the frames that are now complete, oldest first.
 
         :param image: HxW or HxWxC (C in 1, 3, 4) array, uint8 or uint16
         :param stamp: the frame's time in seconds
+        :param tag: anything, returned as the output frame's ``tag``
         :return: zero or more stabilized frames
         :raises ValueError: when the image or stamp cannot be used (nothing is changed)
         """
@@ -225,7 +236,7 @@ class Stabilizer:
         step, source = _path_step(segment, estimate, decision)
         self._advance_path(segment, step)
         segment.pending.append(_Pending(image, self._frames_in, stamp, estimate, decision,
-                                        step, source, segment.reference, segment.path))
+                                        step, source, segment.reference, segment.path, tag))
         segment.grey, segment.last_image, segment.last_stamp = grey, image, stamp
         self._frames_in += 1
         measured = time.perf_counter()
@@ -252,9 +263,9 @@ class Stabilizer:
         segment = self._segment
         reason = None
         if segment is not None and segment.signature != (image.shape, image.dtype):
-            reason = BREAK_SIZE_CHANGED
+            reason = SegmentBreak.SIZE_CHANGED
         elif segment is not None and stamp < segment.last_stamp:
-            reason = BREAK_STAMP_BACKWARDS
+            reason = SegmentBreak.STAMP_BACKWARDS
         outputs = []
         if reason is not None:
             self.segment_breaks[reason] += 1
@@ -302,20 +313,20 @@ class Stabilizer:
             inter_frame=frame.estimate.motion, estimate=frame.estimate, freeze=frame.freeze,
             step=frame.step, step_source=frame.step_source, reference=frame.reference,
             path=frame.path, intention=frame.path.then(wanted),
-            correction=correction, warp=warp)
+            correction=correction, warp=warp, tag=frame.tag)
 
 
 def _path_step(segment: _Segment, estimate: MotionEstimate,
                decision: FreezeDecision) -> Tuple[Motion, str]:
     """Return the step the path moves by for a frame, and where it comes from."""
-    if estimate.status == STATUS_FIRST_FRAME or decision.reason == REASON_REPEATED:
-        return IDENTITY, STEP_IDENTITY
+    if estimate.status == EstimateStatus.FIRST_FRAME or decision.reason == FreezeReason.REPEATED:
+        return IDENTITY, StepSource.IDENTITY
     if not decision.frozen:
         segment.kept_steps.append(estimate.motion.vector())
-        return estimate.motion, STEP_MEASURED
+        return estimate.motion, StepSource.MEASURED
     if not segment.kept_steps:
-        return IDENTITY, STEP_IDENTITY
-    return Motion.from_vector(np.mean(segment.kept_steps, axis=0)), STEP_PREDICTED
+        return IDENTITY, StepSource.IDENTITY
+    return Motion.from_vector(np.mean(segment.kept_steps, axis=0)), StepSource.PREDICTED
 
 
 def _past(segment: _Segment, paths: np.ndarray, position: int) -> np.ndarray:

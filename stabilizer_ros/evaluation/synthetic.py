@@ -10,7 +10,9 @@ gap). Frames are rendered on demand, so a long sequence costs no memory.
 
 from dataclasses import dataclass
 import math
+import struct
 from typing import Dict, Iterator, List, Sequence, Tuple
+import zlib
 
 import cv2
 import numpy as np
@@ -322,3 +324,26 @@ def pose_step(previous: np.ndarray, current: np.ndarray) -> Motion:
     tx, ty = previous[2], previous[3]
     return Motion(scale, turn, current[2] - (cos * tx - sin * ty),
                   current[3] - (sin * tx + cos * ty))
+
+
+def png_bomb(width: int, height: int) -> bytes:
+    """
+    Make a valid PNG of black bgr8 pixels: a few hundred bytes per megapixel to send.
+
+    A fault case for image inputs: decoded, it takes ``width x height x 3`` bytes.
+
+    :param width: pixels
+    :param height: pixels
+    :return: the PNG file's bytes
+    """
+    packer = zlib.compressobj(9)
+    row = bytes(1 + 3 * width)  # filter byte "none", then the row's pixels
+    data = b''.join(packer.compress(row) for _ in range(height)) + packer.flush()
+    header = struct.pack('>IIBBBBB', width, height, 8, 2, 0, 0, 0)  # 8-bit truecolour
+    return (b'\x89PNG\r\n\x1a\n' + _png_chunk(b'IHDR', header) + _png_chunk(b'IDAT', data) +
+            _png_chunk(b'IEND', b''))
+
+
+def _png_chunk(kind: bytes, body: bytes) -> bytes:
+    crc = zlib.crc32(kind + body) & 0xFFFFFFFF
+    return struct.pack('>I', len(body)) + kind + body + struct.pack('>I', crc)

@@ -6,7 +6,6 @@ same :class:`stabilizer_ros.core.Stabilizer` the node uses and keeps the figures
 """
 
 from collections import Counter
-from dataclasses import dataclass
 import json
 import math
 from pathlib import Path
@@ -26,24 +25,14 @@ from ..evaluation.video_io import open_video_writer, to_bgr8
 _PARAMETERS = ('scale', 'theta', 'tx', 'ty')
 
 
-@dataclass(frozen=True)
-class Emitted:
-    """One output frame with the freeze counts its diagnostic carries."""
-
-    frame: StabilizedFrame
-    frozen_run: int
-    frozen_total: int
-
-
 class OfflineRun:
     """Stabilize a stream with the core and keep what the report needs."""
 
-    def __init__(self, config: StabilizerConfig, keep_originals: bool = False) -> None:
+    def __init__(self, config: StabilizerConfig) -> None:
         """
         Start a run.
 
         :param config: the core configuration
-        :param keep_originals: hold each input until its output exists (for side by side)
         """
         self.stabilizer = Stabilizer(config)
         self.itf_before = metrics.ItfMeter()
@@ -52,32 +41,26 @@ class OfflineRun:
         self.steps_after = metrics.StepMeter()
         self.per_frame: List[Dict[str, Any]] = []
         self.seconds: List[float] = []
-        self.originals: Dict[int, np.ndarray] = {}
-        self._keep_originals = keep_originals
-        self._frozen_run = 0
-        self._frozen_total = 0
         self._frames = []
 
-    def push(self, image: np.ndarray, stamp: float) -> List[Emitted]:
+    def push(self, image: np.ndarray, stamp: float, tag: Any = None) -> List[StabilizedFrame]:
         """
         Stabilize one frame.
 
         :param image: the frame, as the core accepts it
         :param stamp: its stamp in seconds
+        :param tag: returned as the output frame's ``tag``
         :return: the frames completed by it
         :raises ValueError: when the core cannot use the frame (nothing changes)
         """
-        index = self.stabilizer.frames_in
         start = time.perf_counter()
-        frames = self.stabilizer.push(image, stamp)
+        frames = self.stabilizer.push(image, stamp, tag)
         self.seconds.append(time.perf_counter() - start)
         self.itf_before.add(image)
         self.steps_before.add(image)
-        if self._keep_originals:
-            self.originals[index] = image
         return self._record(frames)
 
-    def flush(self) -> List[Emitted]:
+    def flush(self) -> List[StabilizedFrame]:
         """
         End the stream.
 
@@ -85,18 +68,14 @@ class OfflineRun:
         """
         return self._record(self.stabilizer.flush())
 
-    def _record(self, frames: List[StabilizedFrame]) -> List[Emitted]:
-        emitted = []
+    def _record(self, frames: List[StabilizedFrame]) -> List[StabilizedFrame]:
         for frame in frames:
-            self._frozen_run = self._frozen_run + 1 if frame.freeze.frozen else 0
-            self._frozen_total += int(frame.freeze.frozen)
             self.itf_after.add(frame.image)
             self.steps_after.add(frame.image)
             self._frames.append((frame.index, frame.freeze.frozen, frame.path, frame.intention,
                                  frame.path.then(frame.correction)))
             self.per_frame.append(_frame_record(frame))
-            emitted.append(Emitted(frame, self._frozen_run, self._frozen_total))
-        return emitted
+        return frames
 
     def report(self, rejected: Counter, interrupted: bool = False) -> Dict[str, Any]:
         """

@@ -22,12 +22,13 @@ from rosbags.convert import convert, ConverterError
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
-from .run import Emitted, OfflineRun, Progress, run_tool, SideBySide
-from ..bridge import conversions
+from .run import OfflineRun, Progress, run_tool, SideBySide
+from ..bridge.conversions import BadImage, RejectReason
 from ..bridge.messages import frame_messages, MessageClasses, MOTION_TOPICS
 from ..bridge.settings import NODE_NAME, Settings
-from ..cli import (BAG_METADATA, bag_problem, check_paths, first_line, output_problem,
-                   ToolError)
+from ..bridge.stream import ImageStream, StreamFrame
+from ..cli import (BAG_METADATA, bag_problem, check_paths, first_line, int_type,
+                   output_problem, ToolError)
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
@@ -42,7 +43,6 @@ ROSBAGS_CLASSES = MessageClasses(
 OUTPUT_TYPES = {'image_stabilized': 'sensor_msgs/msg/Image',
                 **dict.fromkeys(MOTION_TOPICS, 'geometry_msgs/msg/TransformStamped'),
                 'freeze': 'diagnostic_msgs/msg/DiagnosticArray'}
-REASON_CORRUPT = 'corrupt_message'
 
 
 def output_topics(image_topic: str) -> Dict[str, str]:
@@ -103,10 +103,11 @@ class BagStabilizer:
         self._reader, self._writer = reader, writer
         self._topic, self._msgtype = topic, msgtype
         self._video = video
-        self.run = OfflineRun(settings.core, keep_originals=video is not None)
+        self.run = OfflineRun(settings.core)
+        self._stream = ImageStream(self.run, msgtype.endswith('CompressedImage'),
+                                   settings.node.max_image_pixels)
         self.rejected: Counter = Counter()
         self.stop_requested = False
-        self._held: Dict[int, Tuple[Any, int, str]] = {}
         self._copies = {}
         for connection in reader.connections:
             if connection.topic not in self._copies:
@@ -135,32 +136,20 @@ class BagStabilizer:
 
     def finish(self) -> None:
         """Flush the frames still held and write them."""
-        self._write(self.run.flush())
+        self._write(self._stream.flush())
 
     def _stabilize(self, raw: bytes, timestamp: int) -> None:
         try:
             msg = TYPESTORE.deserialize_cdr(raw, self._msgtype)
         except Exception as error:  # noqa: B902, any decoding failure means a corrupt message
-            self._reject(REASON_CORRUPT, f'cannot deserialize: {error}')
+            self._reject(RejectReason.CORRUPT, f'cannot deserialize: {error}')
             return
         try:
-            if self._msgtype.endswith('CompressedImage'):
-                image = conversions.compressed_to_array(msg)
-                encoding = conversions.encoding_of_decoded(image)
-            else:
-                image, encoding = conversions.image_to_array(msg), msg.encoding
-            index = self.run.stabilizer.frames_in
-            self._held[index] = (msg.header, timestamp, encoding)
-            try:
-                emitted = self.run.push(image, conversions.stamp_seconds(msg.header.stamp))
-            except ValueError as error:
-                del self._held[index]
-                raise conversions.BadImage(conversions.REASON_REJECTED_BY_CORE,
-                                           str(error)) from error
-        except conversions.BadImage as error:
+            frames = self._stream.push(msg, extra=timestamp)
+        except BadImage as error:
             self._reject(error.reason, str(error))
             return
-        self._write(emitted)
+        self._write(frames)
 
     def _reject(self, reason: str, detail: str) -> None:
         if not self.rejected[reason]:
@@ -168,16 +157,15 @@ class BagStabilizer:
                   'ones are counted in the summary', file=sys.stderr)
         self.rejected[reason] += 1
 
-    def _write(self, emitted: List[Emitted]) -> None:
-        for item in emitted:
-            header, timestamp, encoding = self._held.pop(item.frame.index)
-            messages = frame_messages(item.frame, header, encoding, ROSBAGS_CLASSES, NODE_NAME,
-                                      item.frozen_run, item.frozen_total)
+    def _write(self, frames: List[StreamFrame]) -> None:
+        for item in frames:
+            messages = frame_messages(item.frame, item.header, item.encoding, ROSBAGS_CLASSES,
+                                      NODE_NAME, item.frozen_run, item.frozen_total)
             for key, msg in messages.items():
-                self._writer.write(self._outputs[key], timestamp,
+                self._writer.write(self._outputs[key], item.extra,
                                    TYPESTORE.serialize_cdr(msg, OUTPUT_TYPES[key]))
             if self._video is not None:
-                self._video.write(self.run.originals.pop(item.frame.index), item.frame.image)
+                self._video.write(item.original, item.frame.image)
 
 
 def _copy_connection(writer: Writer, connection: Any) -> Any:
@@ -319,13 +307,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--plot', type=Path, help='write the trajectory PNG here')
     parser.add_argument('--video', type=Path, help='write original | stabilized video here')
     parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
+    parser.add_argument('--max-image-pixels', type=int_type(256), metavar='N',
+                        help='refuse images of more pixels, before decoding (default: the '
+                        'parameter max_image_pixels, 40000000)')
     args = parser.parse_args(argv)
+    limit = {} if args.max_image_pixels is None else {'max_image_pixels': args.max_image_pixels}
     check_paths(parser, {'output': args.output, '--report': args.report, '--plot': args.plot,
                          '--video': args.video}, [args.input, args.params_file],
                 folder_outputs=['output'])
     return run_tool(
         'stabilize_bag', lambda settings: stabilize_bag(
-            args.input, args.output, args.topic, settings, args.storage, args.video,
+            args.input, args.output, args.topic, settings.with_values(limit), args.storage,
+            args.video,
             args.overwrite), args.params_file, args.report, args.plot,
         lambda report: f'{args.input} {report["topic"]} -> {args.output}')
 

@@ -8,9 +8,11 @@ from typing import Any, Dict, List, Optional, Sequence
 
 import cv2
 
-from .run import Emitted, OfflineRun, Progress, run_tool, SideBySide
+from .run import OfflineRun, Progress, run_tool, SideBySide
+from ..bridge.conversions import RejectReason
 from ..bridge.settings import Settings
 from ..cli import check_paths, input_problem, output_problem, ToolError
+from ..core import StabilizedFrame
 from ..evaluation.video_io import open_video_writer, to_bgr8, VIDEO_CODECS
 
 
@@ -46,8 +48,8 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
                         'a codec this OpenCV lacks)')
     fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
     total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
-    run = OfflineRun((settings or Settings()).core, keep_originals=side_by_side)
-    output = _Output(destination, fps, side_by_side, run)
+    run = OfflineRun((settings or Settings()).core)
+    output = _Output(destination, fps, side_by_side)
     progress, rejected, index, interrupted = Progress(total, progress_stream), Counter(), 0, False
     try:
         while True:
@@ -55,11 +57,11 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
             if not ok:
                 break
             try:
-                output.write(run.push(frame, index / fps))
+                output.write(run.push(frame, index / fps, tag=frame))
             except ValueError as error:
                 if not rejected:
                     print(f'warning: skipped frame {index}: {error}', file=sys.stderr)
-                rejected['unusable_image'] += 1
+                rejected[RejectReason.REJECTED_BY_CORE] += 1
             index += 1
             progress.update(index)
     except KeyboardInterrupt:
@@ -77,16 +79,16 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
 class _Output:
     """The stabilized video, or the side-by-side one."""
 
-    def __init__(self, path: Path, fps: float, side_by_side: bool, run: OfflineRun) -> None:
-        self._path, self._fps, self._run = path, fps, run
+    def __init__(self, path: Path, fps: float, side_by_side: bool) -> None:
+        self._path, self._fps = path, fps
         self._side = SideBySide(path, fps) if side_by_side else None
         self._writer = None
 
-    def write(self, emitted: List[Emitted]) -> None:
-        for item in emitted:
-            image = item.frame.image
+    def write(self, frames: List[StabilizedFrame]) -> None:
+        for frame in frames:
+            image = frame.image
             if self._side is not None:
-                self._side.write(self._run.originals.pop(item.frame.index), image)
+                self._side.write(frame.tag, image)
                 continue
             if self._writer is None:
                 self._writer = open_video_writer(self._path, self._fps,

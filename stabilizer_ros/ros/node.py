@@ -37,14 +37,19 @@ from .parameters import descriptor
 from ..bridge import conversions
 from ..bridge.messages import frame_messages, MessageClasses, MOTION_TOPICS
 from ..bridge.settings import all_specs, NODE_NAME, read_params_document, Settings
+from ..bridge.stream import ImageStream, StreamFrame
 from ..cli import first_line
-from ..core import StabilizedFrame, Stabilizer
-from ..core.estimation import make_estimator
+from ..core import Stabilizer
+from ..core.estimation import check_available
 
 _LOG_INTERVAL = 5.0  # seconds between repeats of one kind of warning
 _ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last frames
 _TIMING_SAMPLES = 300
 _SMALL_DEPTH = 1000  # history of the per-frame motion and freeze topics: 3 s at 300 fps
+_JOIN_TIMEOUT = 30.0  # seconds for the worker to finish the queue at shutdown
+# Parameters rclpy and the middleware declare or read themselves.
+_ROS_OWN_NAMES = {'use_sim_time', 'start_type_description_service'}
+_ROS_OWN_PREFIXES = ('qos_overrides.',)
 
 
 def _image_data(data: np.ndarray) -> array.array:
@@ -57,7 +62,6 @@ RCLPY_CLASSES = MessageClasses(
     image=Image, transform_stamped=TransformStamped, transform=Transform, vector3=Vector3,
     quaternion=Quaternion, diagnostic_array=DiagnosticArray,
     diagnostic_status=DiagnosticStatus, key_value=KeyValue, image_data=_image_data)
-REASON_INTERNAL_ERROR = 'internal_error'
 
 
 class _RateLimitedLog:
@@ -65,32 +69,77 @@ class _RateLimitedLog:
 
     def __init__(self, logger: Any) -> None:
         self._logger = logger
+        self._lock = threading.Lock()
         self._last: Dict[str, float] = {}
         self._suppressed: Counter = Counter()
 
     def warning(self, kind: str, text: str) -> None:
         now = time.monotonic()
-        if now - self._last.get(kind, -_LOG_INTERVAL) < _LOG_INTERVAL:
-            self._suppressed[kind] += 1
-            return
-        repeats = self._suppressed.pop(kind, 0)
+        with self._lock:
+            if now - self._last.get(kind, -_LOG_INTERVAL) < _LOG_INTERVAL:
+                self._suppressed[kind] += 1
+                return
+            repeats = self._suppressed.pop(kind, 0)
+            self._last[kind] = now
         suffix = f' ({repeats} more since the last report)' if repeats else ''
         self._logger.warning(text + suffix)
-        self._last[kind] = now
 
 
-class _Stats:
-    """Counters shared by the worker and the diagnostics timer (under the lock)."""
+class _Intake:
+    """
+    The drop-oldest input queue, the pending settings and the counters, under one lock.
 
-    def __init__(self) -> None:
-        self.lock = threading.Lock()
+    The subscription callback puts, the worker takes and counts, the diagnostics timer reads:
+    every field is touched only while holding ``lock``.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.lock = threading.Condition()
+        self.capacity = capacity
+        self.queue: Deque[Any] = deque()
+        self.stopping = False
+        self.pending: Optional[Settings] = None
         self.frames_in = 0
         self.frames_out = 0
         self.frozen = 0
         self.dropped = 0
         self.rejected: Counter = Counter()
+        self.segment_breaks: Dict[str, int] = {}
         self.processing: Deque[float] = deque(maxlen=_TIMING_SAMPLES)
         self.reported = (0, 0, time.monotonic())
+
+    def put(self, msg: Any) -> bool:
+        """Queue a message; return True when the oldest waiting one was dropped for it."""
+        with self.lock:
+            dropped = len(self.queue) >= self.capacity
+            if dropped:
+                self.queue.popleft()
+                self.dropped += 1
+            self.queue.append(msg)
+            self.lock.notify()
+        return dropped
+
+    def take(self, timeout: float) -> Tuple[Optional[Any], bool]:
+        """Wait for a message; return ``(message, stopping)``, message None on timeout."""
+        with self.lock:
+            if not self.queue and not self.stopping:
+                self.lock.wait(timeout)
+            if self.queue:
+                self.frames_in += 1
+                return self.queue.popleft(), False
+            return None, self.stopping
+
+    def stop(self) -> None:
+        """Make the worker finish what is queued and stop."""
+        with self.lock:
+            self.stopping = True
+            self.lock.notify()
+
+    def take_settings(self) -> Optional[Settings]:
+        """Return the settings accepted since the last call, or None."""
+        with self.lock:
+            settings, self.pending = self.pending, None
+        return settings
 
 
 class StabilizerNode(Node):
@@ -106,20 +155,18 @@ class StabilizerNode(Node):
         self._specs = all_specs()
         self._settings = self._declare_parameters()
         self._accepted = self._settings
-        self._pending: Optional[Settings] = None
         self._stabilizer = Stabilizer(self._settings.core)
-        self._held: Dict[int, Tuple[Any, str]] = {}
-        self._frozen_run = 0
-        self._stats = _Stats()
+        self._stream = ImageStream(self._stabilizer, self._settings.node.input_compressed,
+                                   self._settings.node.max_image_pixels)
+        self._intake = _Intake(self._settings.node.queue_size)
         self._log = _RateLimitedLog(self.get_logger())
-        self._queue: Deque[Any] = deque()
-        self._wake = threading.Condition()
-        self._stopping = False
+        self._warn_unknown_overrides()
         self._create_publishers()
         self._input = None
         self._connect_timer = self.create_timer(0.2, self._connect_input)
         self._diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics)
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._accept_parameters)
         self._worker = threading.Thread(target=self._work, name='stabilizer', daemon=True)
         self._worker.start()
         self._connect_input()
@@ -128,9 +175,21 @@ class StabilizerNode(Node):
 
     def _declare_parameters(self) -> Settings:
         for name, spec in self._specs.items():
-            self.declare_parameter(name, spec.default, descriptor(name, spec))
+            self.declare_parameter(name, spec.default, descriptor(spec))
         values = {name: self.get_parameter(name).value for name in self._specs}
         return Settings().with_values(values)
+
+    def _warn_unknown_overrides(self) -> None:
+        """Name every override (``-p``, ``--params-file``) that is not one of our parameters."""
+        # rclpy keeps the overrides it was given, and ignores those never declared.
+        overrides = getattr(self, '_parameter_overrides', {})
+        unknown = sorted(name for name in overrides
+                         if name not in self._specs and not name.startswith(_ROS_OWN_PREFIXES)
+                         and name not in _ROS_OWN_NAMES)
+        for name in unknown:
+            self.get_logger().warning(
+                f'ignored parameter {name!r}: {NODE_NAME} has no such parameter (a typo? see '
+                'config/stabilizer.yaml for every name)')
 
     def _create_publishers(self) -> None:
         window = self._settings.core.intention
@@ -177,118 +236,96 @@ class StabilizerNode(Node):
 
     # -- parameters -----------------------------------------------------------------------
 
-    def _on_set_parameters(self, parameters: List[Any]) -> SetParametersResult:
-        changes = {p.name: p.value for p in parameters if p.name in self._specs}
-        if not changes:
-            return SetParametersResult(successful=True)
+    def _check_parameters(self, parameters: List[Any]) -> SetParametersResult:
+        """Validate a change, without applying it: a later callback may still refuse it."""
         try:
-            settings = self._accepted.with_values(changes)
-            make_estimator(settings.core.estimation)
+            self._changed_settings(parameters)
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
-        with self._wake:
-            self._accepted = self._pending = settings
         return SetParametersResult(successful=True)
+
+    def _accept_parameters(self, parameters: List[Any]) -> None:
+        """Hand a change that every callback accepted to the worker, for its next frame."""
+        settings = self._changed_settings(parameters)
+        if settings is not self._accepted:
+            self._accepted = settings
+            with self._intake.lock:
+                self._intake.pending = settings
+
+    def _changed_settings(self, parameters: List[Any]) -> Settings:
+        changes = {p.name: p.value for p in parameters if p.name in self._specs}
+        if not changes:
+            return self._accepted
+        settings = self._accepted.with_values(changes)
+        check_available(settings.core.estimation)
+        return settings
 
     # -- input ----------------------------------------------------------------------------
 
     def _on_image(self, msg: Any) -> None:
-        with self._wake:
-            if len(self._queue) >= self._settings.node.queue_size:
-                self._queue.popleft()
-                with self._stats.lock:
-                    self._stats.dropped += 1
-                self._log.warning('dropped', 'processing is behind: dropped the oldest '
-                                  'waiting frame')
-            self._queue.append(msg)
-            self._wake.notify()
-
-    def _next_message(self) -> Tuple[Optional[Any], bool]:
-        """Wait for a message; return ``(message, stopping)``, message None on timeout."""
-        with self._wake:
-            if not self._queue and not self._stopping:
-                self._wake.wait(self._settings.node.flush_timeout)
-            if self._queue:
-                return self._queue.popleft(), False
-            return None, self._stopping
+        if self._intake.put(msg):
+            self._log.warning('dropped', 'processing is behind: dropped the oldest waiting '
+                              'frame')
 
     # -- worker ---------------------------------------------------------------------------
 
     def _work(self) -> None:
         while True:
-            msg, stopping = self._next_message()
+            msg, stopping = self._intake.take(self._settings.node.flush_timeout)
             if stopping:
                 break
             try:
                 if msg is None:
-                    self._publish_frames(self._stabilizer.flush())
+                    self._publish_frames(self._stream.flush())
                 else:
                     self._process(msg)
             except Exception as error:  # noqa: B902, the worker must outlive any one frame
-                self._count_rejected(REASON_INTERNAL_ERROR, f'{type(error).__name__}: {error}')
-        self._publish_frames(self._apply_settings() + self._stabilizer.flush())
+                self._count_rejected(conversions.RejectReason.INTERNAL_ERROR,
+                                     f'{type(error).__name__}: {error}')
+        self._publish_frames(self._apply_settings() + self._stream.flush())
 
     def _count_rejected(self, reason: str, detail: str) -> None:
-        with self._stats.lock:
-            self._stats.rejected[reason] += 1
+        with self._intake.lock:
+            self._intake.rejected[reason] += 1
         self._log.warning(reason, f'rejected a frame ({reason}): {detail}')
 
-    def _apply_settings(self) -> List[StabilizedFrame]:
-        with self._wake:
-            settings, self._pending = self._pending, None
+    def _apply_settings(self) -> List[StreamFrame]:
+        settings = self._intake.take_settings()
         if settings is None:
             return []
-        flushed = self._stabilizer.configure(settings.core)
+        flushed = self._stream.outputs(self._stabilizer.configure(settings.core))
+        self._stream.max_pixels = settings.node.max_image_pixels
         self._settings = settings
         return flushed
 
     def _process(self, msg: Any) -> None:
         start = time.perf_counter()
-        with self._stats.lock:
-            self._stats.frames_in += 1
         outputs = self._apply_settings()
         try:
-            image, encoding = self._decode(msg)
-            index = self._stabilizer.frames_in
-            self._held[index] = (msg.header, encoding)
-            try:
-                outputs += self._stabilizer.push(image, conversions.stamp_seconds(
-                    msg.header.stamp))
-            except ValueError as error:
-                del self._held[index]
-                raise conversions.BadImage(conversions.REASON_REJECTED_BY_CORE,
-                                           str(error)) from error
+            outputs += self._stream.push(msg)
         except conversions.BadImage as error:
             self._count_rejected(error.reason, str(error))
         self._publish_frames(outputs)
-        with self._stats.lock:
-            self._stats.processing.append(time.perf_counter() - start)
-
-    def _decode(self, msg: Any) -> Tuple[np.ndarray, str]:
-        if isinstance(msg, CompressedImage):
-            image = conversions.compressed_to_array(msg)
-            return image, conversions.encoding_of_decoded(image)
-        return conversions.image_to_array(msg), msg.encoding
+        with self._intake.lock:
+            self._intake.processing.append(time.perf_counter() - start)
+            self._intake.segment_breaks = dict(self._stabilizer.segment_breaks)
 
     # -- output ---------------------------------------------------------------------------
 
-    def _publish_frames(self, frames: List[StabilizedFrame]) -> None:
-        for frame in frames:
-            header, encoding = self._held.pop(frame.index)
-            self._frozen_run = self._frozen_run + 1 if frame.freeze.frozen else 0
-            with self._stats.lock:
-                self._stats.frames_out += 1
-                self._stats.frozen += int(frame.freeze.frozen)
-                total = self._stats.frozen
-            messages = frame_messages(frame, header, encoding, RCLPY_CLASSES, self.get_name(),
-                                      self._frozen_run, total)
+    def _publish_frames(self, frames: List[StreamFrame]) -> None:
+        for item in frames:
+            with self._intake.lock:
+                self._intake.frames_out += 1
+                self._intake.frozen = item.frozen_total
+            messages = frame_messages(item.frame, item.header, item.encoding, RCLPY_CLASSES,
+                                      self.get_name(), item.frozen_run, item.frozen_total)
             self._image_pub.publish(messages['image_stabilized'])
             for topic in MOTION_TOPICS:
                 self._motion_pubs[topic].publish(messages[topic])
             self._freeze_pub.publish(messages['freeze'])
 
     def _publish_diagnostics(self) -> None:
-        stats = self._stats
+        stats = self._intake
         with stats.lock:
             now = time.monotonic()
             last_in, last_out, last_time = stats.reported
@@ -306,10 +343,10 @@ class StabilizerNode(Node):
             }
             values.update({f'rejected.{reason}': str(count)
                            for reason, count in sorted(stats.rejected.items())})
+            values.update({f'segment_breaks.{reason}': str(count) for reason, count in
+                           sorted(stats.segment_breaks.items())})
             problems = stats.dropped + sum(stats.rejected.values())
             stats.reported = (stats.frames_in, stats.frames_out, now)
-        values.update({f'segment_breaks.{reason}': str(count) for reason, count in
-                       sorted(self._stabilizer.segment_breaks.items())})
         status = DiagnosticStatus(
             level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
             name=f'{self.get_name()}: stabilizer', hardware_id=self.get_fully_qualified_name(),
@@ -328,10 +365,11 @@ class StabilizerNode(Node):
         :param timeout: seconds to wait for the subscribers' acknowledgements
         :return: True when every reliable subscriber acknowledged everything
         """
-        with self._wake:
-            self._stopping = True
-            self._wake.notify()
-        self._worker.join()
+        self._intake.stop()
+        self._worker.join(_JOIN_TIMEOUT)
+        if self._worker.is_alive():
+            self.get_logger().error(f'the worker did not finish within {_JOIN_TIMEOUT:.0f} s; '
+                                    'frames it still held are lost')
         acked = [publisher.wait_for_all_acked(Duration(seconds=timeout))
                  for publisher in [self._image_pub, self._freeze_pub,
                                    *self._motion_pubs.values()]]
@@ -340,7 +378,7 @@ class StabilizerNode(Node):
 
 _USAGE_EPILOG = """\
 ROS arguments follow --ros-args, as for every ROS 2 node:
-  -p NAME:=VALUE          set a parameter (see the README's parameter tables)
+  -p NAME:=VALUE          set a parameter (every one: docs/parameters.md)
   --params-file FILE      read parameters from a YAML file (config/stabilizer.yaml)
   -r FROM:=TO             remap a topic, e.g. -r image_raw:=/camera/image_raw
   -r __ns:=/NAMESPACE     run in a namespace (one node per camera)
