@@ -1,5 +1,6 @@
 """Shared fixtures: small generated sequences and a helper that runs a stabilizer over them."""
 
+import cv2
 import pytest
 
 from stabilizer_ros.core import Motion, Stabilizer
@@ -39,6 +40,14 @@ def _injected(kind):
     return {'bursts': [FreezeBurst(20, 3, Motion(scale=1 / 1.1)),
                        FreezeBurst(45, 2, Motion(theta=0.12)),
                        FreezeBurst(60, 1, Motion(tx=-0.13 * width))]}
+
+
+@pytest.fixture
+def restore_opencv_threads():
+    """Undo a tool's cv2.setNumThreads(1) so later tests keep their threads."""
+    threads = cv2.getNumThreads()
+    yield
+    cv2.setNumThreads(threads)
 
 
 @pytest.fixture(name='run_stabilizer', scope='session')

@@ -21,7 +21,7 @@ import pytest
 from stabilizer_ros.evaluation.synthetic import ShakySequence
 from stabilizer_ros.offline.demo import write_bag
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 SCRIPTS = re.findall(r"'(\w+) = stabilizer_ros\.\w+:main'", (ROOT / 'setup.py').read_text())
 

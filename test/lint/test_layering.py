@@ -14,7 +14,7 @@ from typing import List, Set
 
 import pytest
 
-PACKAGE = Path(__file__).resolve().parents[1] / 'stabilizer_ros'
+PACKAGE = Path(__file__).resolve().parents[2] / 'stabilizer_ros'
 ROS = {'ament_index_python', 'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs',
        'rcl_interfaces', 'rclpy', 'sensor_msgs', 'std_msgs'}
 # layer: (package layers it may import, third-party modules it may import)

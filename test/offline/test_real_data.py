@@ -3,15 +3,14 @@
 import io
 from pathlib import Path
 
+from bagtools import write_ros2_bag
 import cv2
 import pytest
 from rosbags.rosbag2 import Reader
 from stabilizer_ros.offline import stabilize_bag as bag_tool
 from stabilizer_ros.offline import stabilize_video as video_tool
 
-from test_bag_tool import write_ros2_bag
-
-DATA = Path(__file__).resolve().parents[2] / 'shared' / 'data'
+DATA = Path(__file__).resolve().parents[3] / 'shared' / 'data'
 pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason=f'no shared data folder at {DATA} '
                                 '(it is not part of the package)')
 QUIET = io.StringIO()

@@ -238,7 +238,7 @@ def test_resolution_change_and_backwards_stamp_lose_nothing(harness, sequence):
 
 def test_params_file_holds_every_parameter_with_its_default(harness):
     """config/stabilizer.yaml lists exactly the declared parameters, at their defaults."""
-    path = Path(__file__).resolve().parents[1] / 'config' / 'stabilizer.yaml'
+    path = Path(__file__).resolve().parents[2] / 'config' / 'stabilizer.yaml'
     tree = yaml.safe_load(path.read_text())['stabilizer']['ros__parameters']
 
     def flatten(prefix: str, values: dict) -> Dict[str, object]:

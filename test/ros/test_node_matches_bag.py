@@ -1,5 +1,6 @@
 """The live node and stabilize_bag give the same frames and motion for the same input."""
 
+from bagtools import read_topics, TOPIC, write_ros2_bag
 from geometry_msgs.msg import TransformStamped
 import numpy as np
 import pytest
@@ -11,8 +12,6 @@ from stabilizer_ros.core import Motion
 from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 from stabilizer_ros.offline import stabilize_bag as bag_tool
 from stabilizer_ros.ros.node import StabilizerNode
-
-from test_bag_tool import read_topics, TOPIC, write_ros2_bag
 
 
 def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):

@@ -15,7 +15,7 @@ from stabilizer_ros.bench.node_benchmark import node_command
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.evaluation.synthetic import ShakySequence
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
