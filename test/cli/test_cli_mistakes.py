@@ -23,7 +23,7 @@ from stabilizer_ros.offline.demo import write_bag
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-SCRIPTS = re.findall(r"'(\w+) = stabilizer_ros\.\w+:main'", (ROOT / 'setup.py').read_text())
+SCRIPTS = re.findall(r"'(\w+) = stabilizer_ros\.[\w.]+:main'", (ROOT / 'setup.py').read_text())
 
 
 def run(script, *args, cwd=None, timeout=120):
