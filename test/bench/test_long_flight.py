@@ -3,6 +3,7 @@
 import math
 import tracemalloc
 
+import pytest
 from stabilizer_ros.bench.flight_benchmark import attenuation, largest_value
 from stabilizer_ros.core import Stabilizer, StabilizerConfig
 from stabilizer_ros.evaluation.synthetic import ForwardFlight
@@ -12,6 +13,7 @@ MINUTE = int(60 * FPS)
 FRAMES = 3 * MINUTE
 
 
+@pytest.mark.slow
 def test_forward_flight_stabilizes_its_last_minute_as_its_first():
     """Three minutes zooming in 0.5 % a frame: attenuation, finite values and flat memory."""
     flight = ForwardFlight(160, 120, fps=FPS, zoom_rate=0.005, seed=3)

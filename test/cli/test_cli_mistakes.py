@@ -23,6 +23,8 @@ from stabilizer_ros.offline.demo import write_bag
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
+# Each case starts console scripts of its own (about a second each here, 40 s in all).
+pytestmark = pytest.mark.slow
 SCRIPTS = re.findall(r"'(\w+) = stabilizer_ros\.[\w.]+:main'", (ROOT / 'setup.py').read_text())
 
 
@@ -105,7 +107,9 @@ PARAMS_FILES = {'missing': ('missing.yaml', 'no such file'),
 
 
 @pytest.mark.parametrize('kind', sorted(PARAMS_FILES))
-@pytest.mark.parametrize('tool', sorted(PARAMS_FILE_TOOLS))
+@pytest.mark.parametrize('tool', [
+    pytest.param(tool, marks=[pytest.mark.ros] if tool == 'stabilizer_node' else [])
+    for tool in sorted(PARAMS_FILE_TOOLS)])
 def test_bad_params_file(tool, kind, files):
     """A missing, broken or list-shaped ``--params-file`` exits 1 naming the file and fault."""
     name, message = PARAMS_FILES[kind]

@@ -21,6 +21,7 @@ def run(tmp_path, *extra: str) -> dict:
     return json.loads((out / 'compare.json').read_text())
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not HAVE_FFMPEG, reason='ffmpeg is not installed (.ci/run installs it)')
 def test_every_tool_on_the_generated_clip(tmp_path, capsys):
     """Each tool gives one frame per input frame and the metrics; ours removes the jitter."""
@@ -49,6 +50,7 @@ def test_every_tool_on_the_generated_clip(tmp_path, capsys):
     assert 'goal 4x' in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_missing_tools_are_skipped_with_what_to_install(tmp_path, capsys):
     """Without ffmpeg or a vidstab Python, this package still runs and the table says why."""
     report = run(tmp_path, '--ffmpeg', str(tmp_path / 'no_ffmpeg'),
@@ -63,6 +65,7 @@ def test_missing_tools_are_skipped_with_what_to_install(tmp_path, capsys):
     assert 'skipped ffmpeg vid.stab: ffmpeg not found' in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_jitter_attenuation_of_the_input_itself_is_one(tmp_path):
     """Scored as its own output, the input keeps all its jitter: the ratio is 1."""
     clip = compare.generated_clip(tmp_path, 40, 320, 240)
@@ -74,6 +77,7 @@ def test_jitter_attenuation_of_the_input_itself_is_one(tmp_path):
     assert result.values['cropping_ratio'] == pytest.approx(1.0, abs=1e-3)
 
 
+@pytest.mark.slow
 def test_jitter_attenuation_sees_a_fixed_zoom_as_no_jitter(tmp_path):
     """An output that only zooms the input by 1.1 about the centre still has all its jitter."""
     import cv2

@@ -218,6 +218,7 @@ def test_stability_meter_on_frames_with_a_known_path():
     assert all(math.isnan(value) for value in metrics.StabilityMeter().value)
 
 
+@pytest.mark.slow
 def test_objective_metrics_on_a_generated_sequence(shaky_small_frames, shaky_small_run):
     """Stabilizing raises stability; crop_zoom's 1.1 zoom shows as cropping 1/1.1, no shear."""
     original = [image for image, _ in shaky_small_frames]
@@ -260,6 +261,7 @@ def small_pair(shaky_small_frames, shaky_small_run):
     return original, stabilized, stamps
 
 
+@pytest.mark.slow
 def test_evaluate_tool_on_videos_writes_the_json(small_pair, tmp_path, capsys):
     """The tool prints the table and writes exactly the documented JSON keys."""
     original, stabilized, _ = small_pair
@@ -301,6 +303,7 @@ def compressed_message(image, stamp):
                                                         np.uint8).copy())
 
 
+@pytest.mark.slow
 def test_evaluate_tool_on_a_bag_pairs_by_stamp(small_pair, tmp_path, capsys):
     """Two bag topics are paired by header stamp, so a lost message shifts no later pair."""
     original, stabilized, stamps = small_pair

@@ -97,6 +97,7 @@ def test_sweep_of_a_generated_sequence_has_the_papers_shape(steady_sweep):
     assert found['all'] == max(found[key] for key in found if key != 'all')
 
 
+@pytest.mark.slow
 def test_sweep_tool_writes_the_csv_and_the_plot(tmp_path, capsys):
     """The tool prints the table and the knee, and writes one CSV row per N and a PNG."""
     table, image = tmp_path / 'sweep.csv', tmp_path / 'sweep.png'

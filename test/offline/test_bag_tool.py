@@ -36,6 +36,7 @@ def stamps(messages) -> list:
     return [conversions.stamp_seconds(msg.header.stamp) for _, msg in messages]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
 def test_round_trip_keeps_every_topic_and_adds_the_outputs(tmp_path, sequence, storage):
     """One stabilized frame per input with its stamp and bag time; other topics unchanged."""
@@ -62,6 +63,7 @@ def test_round_trip_keeps_every_topic_and_adds_the_outputs(tmp_path, sequence, s
     assert report['itf_after'] > report['itf_before']
 
 
+@pytest.mark.slow
 def test_ros1_bag_and_compressed_images(tmp_path, sequence):
     """A ROS 1 bag of CompressedImage is converted, decoded, stabilized and copied."""
     path = tmp_path / 'flight.bag'
@@ -85,6 +87,7 @@ def test_ros1_bag_and_compressed_images(tmp_path, sequence):
     assert stamps(stabilized) == pytest.approx(list(sequence.stamps), abs=1e-6)
 
 
+@pytest.mark.slow
 def test_corrupt_messages_are_skipped_and_counted(tmp_path, sequence):
     """Truncated messages are reported and skipped; every good frame still comes out."""
     write_ros2_bag(tmp_path / 'in', sequence, corrupt=(5, 30))
@@ -118,6 +121,7 @@ def test_bad_choices_are_clear_errors(tmp_path, sequence):
         bag_tool.stabilize_bag(tmp_path / 'two', tmp_path / 'out2')
 
 
+@pytest.mark.slow
 def test_command_line_writes_report_plot_and_video(tmp_path, sequence):
     """The command writes the JSON report with its stable keys, the plot and the video."""
     write_ros2_bag(tmp_path / 'in', sequence)
@@ -138,6 +142,7 @@ def test_command_line_writes_report_plot_and_video(tmp_path, sequence):
     assert bag_tool.main([str(tmp_path / 'in'), str(tmp_path / 'out')]) == 1
 
 
+@pytest.mark.slow
 def test_interrupted_run_leaves_a_valid_bag(tmp_path):
     """SIGINT mid-run exits 130 and leaves a closed bag holding the frames done."""
     long = ShakySequence(320, 240, 600, seed=2)

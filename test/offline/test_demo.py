@@ -7,6 +7,7 @@ from stabilizer_ros.offline import demo
 pytestmark = pytest.mark.usefixtures('restore_opencv_threads')
 
 
+@pytest.mark.slow
 def test_demo_runs_and_prints_the_summary(capsys, tmp_path):
     """The demo exits with 0, prints its table and writes its bags, report, plot and video."""
     out_folder = tmp_path / 'demo'

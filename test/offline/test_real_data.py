@@ -11,8 +11,9 @@ from stabilizer_ros.offline import stabilize_bag as bag_tool
 from stabilizer_ros.offline import stabilize_video as video_tool
 
 DATA = Path(__file__).resolve().parents[3] / 'shared' / 'data'
-pytestmark = pytest.mark.skipif(not DATA.is_dir(), reason=f'no shared data folder at {DATA} '
-                                '(it is not part of the package)')
+pytestmark = [pytest.mark.skipif(not DATA.is_dir(), reason=f'no shared data folder at {DATA} '
+                                 '(it is not part of the package)'),
+              pytest.mark.slow]
 QUIET = io.StringIO()
 
 

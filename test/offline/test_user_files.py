@@ -110,6 +110,7 @@ def test_video_report_onto_the_input_is_refused(clip, tmp_path, option):
     assert not (tmp_path / 'out.mkv').exists()
 
 
+@pytest.mark.slow
 def test_bag_output_that_is_the_input_is_refused(bag, tmp_path):
     """``stabilize_bag flight flight --overwrite`` (or through a link) leaves the bag whole."""
     before = digest(bag)
@@ -133,6 +134,7 @@ def test_bag_output_around_the_input_is_refused(bag, tmp_path, where):
     assert not (tmp_path / 'out').exists()
 
 
+@pytest.mark.slow
 def test_bag_overwrite_replaces_only_a_bag(bag, tmp_path):
     """``--overwrite`` onto a folder of other files refuses instead of deleting the folder."""
     mine = tmp_path / 'notes'
@@ -150,6 +152,7 @@ def test_bag_overwrite_replaces_only_a_bag(bag, tmp_path):
 DEMO = ['--frames', '40', '--size', '96x72']
 
 
+@pytest.mark.slow
 def test_demo_refuses_a_folder_it_did_not_write(tmp_path):
     """``stabilizer_demo --out DIR`` on the user's folder (``.`` too) deletes nothing."""
     folder = tmp_path / 'work'
@@ -164,6 +167,7 @@ def test_demo_refuses_a_folder_it_did_not_write(tmp_path):
             'is a file')
 
 
+@pytest.mark.slow
 def test_demo_replaces_only_its_own_files(tmp_path):
     """A previous demo output is rewritten; files the user added there are kept."""
     folder = tmp_path / 'demo'
@@ -185,6 +189,7 @@ def test_demo_replaces_only_its_own_files(tmp_path):
     assert (folder / 'my_notes.txt').read_text() == 'keep me'
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(shutil.which('ffprobe') is None, reason='needs ffprobe')
 def test_ffv1_output_has_three_channels(clip, tmp_path):
     """FFV1 is written without the unused alpha channel, every frame there and lossless."""

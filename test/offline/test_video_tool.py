@@ -31,6 +31,7 @@ def frames_of(path):
             capture.get(cv2.CAP_PROP_FPS))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('suffix', ['.mkv', '.mp4'])
 def test_output_keeps_size_rate_and_frame_count(clip, tmp_path, suffix):
     """Every frame comes out at the input's size and rate, and ITF rises."""
@@ -40,6 +41,7 @@ def test_output_keeps_size_rate_and_frame_count(clip, tmp_path, suffix):
     assert report['frames'] == 50 and report['itf_after'] > report['itf_before']
 
 
+@pytest.mark.slow
 def test_side_by_side_and_refusals(clip, tmp_path):
     """Side by side doubles the width; an existing output or unreadable input is refused."""
     assert video_tool.main([str(clip), str(tmp_path / 'pair.mkv'), '--side-by-side']) == 0

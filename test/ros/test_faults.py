@@ -42,6 +42,7 @@ import pytest
 from rostools import image_message, private_domain_id, RosHarness, set_stamp
 from sensor_msgs.msg import CompressedImage
 
+pytestmark = pytest.mark.ros
 RSS_ROUND_MARGIN_MIB = 8.0
 
 
@@ -97,6 +98,7 @@ def rss(nodes):
     sampler.close()
 
 
+@pytest.mark.slow
 def test_freeze_bursts(camera, outputs, diagnostics, nodes, rss):
     """A frame repeated 5, 20 and 60 times: repeats flagged repeated_frame, jumps by axis."""
     result = check_case('freeze_bursts', freeze_bursts(100.0), camera, outputs, diagnostics,
@@ -105,6 +107,7 @@ def test_freeze_bursts(camera, outputs, diagnostics, nodes, rss):
                                 'translation_y': 1, 'rotation': 1}
 
 
+@pytest.mark.slow
 def test_stall_longer_than_flush_timeout(camera, outputs, diagnostics, nodes, rss):
     """The held frames come out during the stall; the stream then resumes as a new one."""
     result = check_case('stall', stall(200.0), camera, outputs, diagnostics, nodes, rss,
@@ -112,6 +115,7 @@ def test_stall_longer_than_flush_timeout(camera, outputs, diagnostics, nodes, rs
     assert result['out'] == 60 and result['frozen'] == {}
 
 
+@pytest.mark.slow
 def test_dropped_frames(camera, outputs, diagnostics, nodes, rss):
     """Gaps in the stamps are flagged stamp_gap; nothing else is lost or flagged."""
     result = check_case('drops', drops(300.0), camera, outputs, diagnostics, nodes, rss,
@@ -119,6 +123,7 @@ def test_dropped_frames(camera, outputs, diagnostics, nodes, rss):
     assert result['frozen'] == {'stamp_gap': 2}
 
 
+@pytest.mark.slow
 def test_bursts_at_ten_times_the_rate(camera, outputs, diagnostics, nodes, rss):
     """Frames bunched at 10x the rate queue up and all come out; none is dropped."""
     result = check_case('bursts', bursts(400.0), camera, outputs, diagnostics, nodes, rss,
@@ -126,6 +131,7 @@ def test_bursts_at_ten_times_the_rate(camera, outputs, diagnostics, nodes, rss):
     assert result['out'] == 150 and result['frozen'] == {}
 
 
+@pytest.mark.slow
 def test_out_of_order_and_backwards_stamps(camera, outputs, diagnostics, nodes, rss):
     """Each stamp going back restarts the pipeline; the late frames still come out."""
     result = check_case('out_of_order', out_of_order(500.0), camera, outputs, diagnostics,
@@ -133,6 +139,7 @@ def test_out_of_order_and_backwards_stamps(camera, outputs, diagnostics, nodes, 
     assert result['out'] == 105
 
 
+@pytest.mark.slow
 def test_resolution_and_encoding_changes(camera, outputs, diagnostics, nodes, rss):
     """Each change of size or pixel layout restarts the pipeline; each frame keeps its own."""
     items = resolution_and_encoding(600.0)
@@ -144,12 +151,14 @@ def test_resolution_and_encoding_changes(camera, outputs, diagnostics, nodes, rs
                        [('yuv422', 320)] * 20 + [('bgr8', 320)] * 20)
 
 
+@pytest.mark.slow
 def test_black_featureless_and_noise_frames(camera, outputs, diagnostics, nodes, rss):
     """Frames without features or of noise are frozen (not tracked) and come out."""
     check_case('black', black_featureless_noise(700.0), camera, outputs, diagnostics, nodes,
                rss, breaks=Counter())
 
 
+@pytest.mark.slow
 def test_malformed_messages(camera, outputs, diagnostics, nodes, rss):
     """Every malformed message is counted by reason; every good frame comes out."""
     result = check_case('malformed', malformed(800.0), camera, outputs, diagnostics, nodes,
@@ -159,6 +168,7 @@ def test_malformed_messages(camera, outputs, diagnostics, nodes, rss):
                                   'unusable_image': 1}
 
 
+@pytest.mark.slow
 def test_camera_driver_restart(camera, outputs, diagnostics, nodes, rss):
     """The publisher is destroyed and created again: frames flow again, nothing is lost."""
     result = check_case('driver_restart', driver_restart(900.0), camera, outputs, diagnostics,
@@ -166,6 +176,7 @@ def test_camera_driver_restart(camera, outputs, diagnostics, nodes, rss):
     assert result['out'] == 60
 
 
+@pytest.mark.slow
 def test_corrupt_jpeg(ros, listener, nodes, diagnostics):
     """A compressed-input node counts undecodable data and outputs every good JPEG."""
     namespace = f'{nodes.namespace}/jpeg'
@@ -203,6 +214,7 @@ def test_corrupt_jpeg(ros, listener, nodes, diagnostics):
     assert process.stop() == 0, process.log()
 
 
+@pytest.mark.slow
 def test_flush_bursts_with_default_transport(ros, listener, nodes, diagnostics):
     """Nineteen flushes of 11 frames at once: no image and no per-frame message is lost."""
     namespace = f'{nodes.namespace}/defaults'
@@ -219,6 +231,7 @@ def test_flush_bursts_with_default_transport(ros, listener, nodes, diagnostics):
     assert process.stop() == 0, process.log()
 
 
+@pytest.mark.slow
 def test_stabilizer_restart_while_the_camera_keeps_going(camera, outputs, diagnostics, nodes,
                                                          rss):
     """SIGINT flushes what the node took; a new node takes every frame once it subscribed."""
@@ -227,6 +240,7 @@ def test_stabilizer_restart_while_the_camera_keeps_going(camera, outputs, diagno
     assert result['taken_by_new_node'] >= 40 and result['frozen'] == {}
 
 
+@pytest.mark.slow
 def test_all_faults_mixed(camera, outputs, diagnostics, nodes, rss):
     """All faults in one stream, twice: nothing lost, the second run peaks no higher in RSS."""
     first = check_case('mixed_1', mixed(2000.0, False), camera, outputs, diagnostics, nodes,
@@ -247,6 +261,7 @@ def test_raw_image_parsing_reads_what_rclpy_serializes():
             frame_id, 12_000_000_345, 'rgb8', 7, 5, digest(image.tobytes()))
 
 
+@pytest.mark.slow
 def test_short_soak_in_ci_form():
     """
     stabilizer_soak, CI form: 320x240 bgr8 at 30 fps for 21 s, all out, RSS flat.

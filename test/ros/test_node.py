@@ -17,6 +17,7 @@ from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 from stabilizer_ros.ros.node import StabilizerNode
 import yaml
 
+pytestmark = pytest.mark.ros
 WIDTH, HEIGHT = 320, 240
 
 
@@ -60,6 +61,7 @@ def sequence():
                          bursts=[FreezeBurst(20, 4, Motion(tx=0.13 * WIDTH))])
 
 
+@pytest.mark.slow
 def test_stream_matches_core(harness, sequence):
     """Every frame comes out once, in order, stamped as its source, identical to the core."""
     node = start_node(harness, flush_timeout=0.3)
@@ -167,6 +169,7 @@ def _bad_messages(good: np.ndarray) -> Dict[str, Image]:
     }
 
 
+@pytest.mark.slow
 def test_bad_input_is_counted_and_good_frames_still_come_out(harness, sequence):
     """Each malformed message is rejected by reason; every good frame comes out."""
     node = start_node(harness, flush_timeout=0.3)

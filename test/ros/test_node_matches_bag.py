@@ -13,7 +13,10 @@ from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 from stabilizer_ros.offline import stabilize_bag as bag_tool
 from stabilizer_ros.ros.node import StabilizerNode
 
+pytestmark = pytest.mark.ros
 
+
+@pytest.mark.slow
 def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):
     """Same parameters, same frames: identical images, intentions and corrections."""
     sequence = ShakySequence(320, 240, 36, seed=12,

@@ -15,6 +15,7 @@ from stabilizer_ros.bench.node_benchmark import node_command
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.evaluation.synthetic import ShakySequence
 
+pytestmark = pytest.mark.ros
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -34,6 +35,7 @@ def call(harness: RosHarness, client, request):
     return future.result()
 
 
+@pytest.mark.slow
 def test_process_serves_parameters_and_flushes_on_sigint(harness):
     """Frames flow between processes, parameters change over the service, SIGINT flushes."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
