@@ -40,6 +40,11 @@ DEFAULT_MAX_PIXELS = 40_000_000
 _PNG_SIGNATURE = b'\x89PNG\r\n\x1a\n'
 _JPEG_START_OF_FRAME = set(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
 _JPEG_STANDALONE = set(range(0xD0, 0xD9)) | {0x01}
+# BT.601 video range, rows Y, U, V over columns B, G, R.
+_BGR_TO_VIDEO_YUV = np.array([[0.097906, 0.504129, 0.256789],
+                              [0.439215, -0.290992, -0.148223],
+                              [-0.071426, -0.367789, 0.439215]], np.float32)
+_VIDEO_YUV_OFFSET = np.array([16.0, 128.0, 128.0], np.float32)
 
 
 @dataclass(frozen=True)
@@ -175,6 +180,8 @@ def compressed_to_array(msg: Any, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.nd
     """
     Decode a ``sensor_msgs/CompressedImage`` (PNG or JPEG) to mono8/mono16 or bgr8.
 
+    A 16-bit colour PNG becomes bgr8, its upper bytes.
+
     The size is read from the PNG or JPEG header first, so a small message that would decode
     to gigabytes (a decompression bomb) is refused before anything is allocated.
 
@@ -194,6 +201,8 @@ def compressed_to_array(msg: Any, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.nd
     if image is None:
         raise BadImage(RejectReason.UNDECODABLE, f'cannot decode {data.size} bytes of '
                        f'{msg.format or "unknown format"!r}')
+    if image.ndim == 3 and image.dtype == np.uint16:
+        return (image >> 8).astype(np.uint8)  # the core takes 16 bits only for grey
     return image
 
 
@@ -202,11 +211,11 @@ def encoding_of_decoded(image: np.ndarray) -> str:
     Return the ROS encoding of an image decoded from a compressed message.
 
     :param image: output of :func:`compressed_to_array`
-    :return: ``mono8``, ``mono16``, ``bgr8`` or ``bgra8``
+    :return: ``mono8``, ``mono16`` or ``bgr8``
     """
     if image.ndim == 2:
         return 'mono16' if image.dtype == np.uint16 else 'mono8'
-    return 'bgra8' if image.shape[2] == 4 else 'bgr8'
+    return 'bgr8'
 
 
 def array_to_image_fields(image: np.ndarray,
@@ -228,8 +237,14 @@ def array_to_image_fields(image: np.ndarray,
 
 
 def _bgr_to_yuv422(image: np.ndarray, chroma_first: bool) -> np.ndarray:
-    """Pack BGR into UYVY or YUYV, averaging the chroma of each pixel pair."""
-    yuv = cv2.cvtColor(image, cv2.COLOR_BGR2YUV)
+    """
+    Pack BGR into UYVY or YUYV, averaging the chroma of each pixel pair.
+
+    Video range (BT.601, luma 16-235), the inverse of OpenCV's ``COLOR_YUV2BGR_UYVY``/``YUY2``
+    that :func:`image_to_array` decodes with, so a frame that is not moved goes out as it came.
+    """
+    yuv = np.clip(np.rint(image.astype(np.float32) @ _BGR_TO_VIDEO_YUV.T + _VIDEO_YUV_OFFSET),
+                  0, 255).astype(np.uint8)
     height, width = image.shape[:2]
     luma = yuv[:, :, 0]
     pairs = yuv[:, :, 1:].reshape(height, width // 2, 2, 2).astype(np.uint16)

@@ -1,27 +1,11 @@
 """
-Fault injection: the stabilizer_node process through a bad camera link, over real Fast DDS.
+Harness of the fault tests: what a case plays, the camera, the recorders and the checks.
 
-The test process is the camera: it plays generated 320x240 frames into ``image_raw`` (reliable,
-deep history) at a nominal 60 frames/s and injects one kind of fault per case, then all of them
-mixed in one run (twice, the second ending with a node restart). One node process serves the
-module (``flush_timeout`` 0.5 s); a case is over when all its frames have come out. Each case
-checks that
-
-- every good frame comes out exactly once, in the order sent, with its stamp, frame_id,
-  encoding and size, and pixel for pixel what the core makes of the same input;
-- every freeze decision is the core's, and each injected fault carries the right reason;
-- the node took in every message sent, counted the bad ones by reason in ``/diagnostics``,
-  dropped none, restarted its pipeline where expected, and is still running;
-- its RSS (``VmRSS``) stays bounded: the second mixed run peaks no higher than the first.
-
-Frames are told apart by header stamp, cases by frame_id. A stamp going backwards or a change of
-size or encoding restarts the pipeline; those frames still come out. When the stabilizer itself
-restarts, frames published while no node runs cannot be received: the count is one to one over
-the frames a node was there to take (the rest are reported). Should this test's camera itself
-pause longer than ``flush_timeout`` (a loaded machine), the node rightly flushes there; such
-flushes are accepted only after a measured pause, and reported.
-
-``test_short_soak_in_ci_form`` is the CI form of ``stabilizer_soak``.
+A case is a list of items (:class:`Good` frames, :class:`Bad` messages, a :class:`Stall`, a
+:class:`DriverRestart` or a :class:`NodeRestart`). The :class:`Camera` plays it into a
+stabilizer_node process (:class:`Nodes`) over real Fast DDS; :class:`Outputs`,
+:class:`Diagnostics` and :class:`RssSampler` record what the node does; :func:`check_case`
+plays a case and checks all of it against the core run over the same input.
 """
 
 from collections import Counter
@@ -29,8 +13,6 @@ from dataclasses import dataclass
 import hashlib
 import os
 import struct
-import subprocess
-import sys
 import threading
 import time
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
@@ -38,7 +20,6 @@ from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
-import pytest
 from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -47,11 +28,9 @@ from rostools import image_message, private_domain_id, RosHarness, set_stamp, wa
 from sensor_msgs.msg import CompressedImage, Image
 from stabilizer_ros.bench.soak import NodeProcess
 from stabilizer_ros.bridge import conversions
-from stabilizer_ros.core import Motion, Stabilizer
+from stabilizer_ros.core import Stabilizer
 from stabilizer_ros.core.estimation import EstimateStatus
-from stabilizer_ros.evaluation.synthetic import Drop, FreezeBurst, ShakySequence
 
-WIDTH, HEIGHT = 320, 240
 NOMINAL_FPS = 60.0
 # How long the frames queued may take to come out during a gap in the input: on a slow
 # moment of a shared CI host the node drains its backlog at a few frames a second.
@@ -62,7 +41,6 @@ STALL_SECONDS = 4 * FLUSH_TIMEOUT
 DRIVER_AWAY_SECONDS = 2 * FLUSH_TIMEOUT
 FROZEN = '<frozen>'  # a truth: frozen, whatever the reason
 KEPT = 'none'
-RSS_ROUND_MARGIN_MIB = 8.0
 
 SUMMARY: List[str] = []
 
@@ -353,7 +331,7 @@ class RssSampler:
         self._thread.join()
 
 
-# -- the module's node, camera and player ---------------------------------------------------
+# -- the node processes and the camera --------------------------------------------------------
 
 
 class Nodes:
@@ -494,58 +472,6 @@ class Camera:
         assert restarted == restart.tail, 'the new node never subscribed'
         self.restart_started = state['started']
         return sent
-
-
-@pytest.fixture(scope='module')
-def ros():
-    """Give the module a context on the domain its node processes use."""
-    harness = RosHarness(private_domain_id())
-    yield harness
-    harness.close()
-
-
-@pytest.fixture(scope='module')
-def nodes(ros):
-    """Run one stabilizer_node process for the whole module."""
-    processes = Nodes(ros)
-    yield processes
-    for process in [processes.main, *processes.others]:
-        process.stop()
-    print('\n' + '\n'.join(SUMMARY))
-
-
-@pytest.fixture(scope='module')
-def listener(ros):
-    """Give the module a listening node with its own executor."""
-    node = Listener(ros)
-    yield node
-    node.close()
-
-
-@pytest.fixture(scope='module')
-def outputs(listener, nodes):
-    """Record the main node's outputs."""
-    return Outputs(listener)
-
-
-@pytest.fixture(scope='module')
-def diagnostics(listener):
-    """Record /diagnostics."""
-    return Diagnostics(listener)
-
-
-@pytest.fixture(scope='module')
-def camera(ros, nodes, outputs, diagnostics):
-    """Give the module's camera, subscribed by the node."""
-    return Camera(ros, nodes, outputs)
-
-
-@pytest.fixture(scope='module')
-def rss(nodes):
-    """Sample the main node's RSS throughout the module."""
-    sampler = RssSampler(nodes)
-    yield sampler
-    sampler.close()
 
 
 # -- checking a case -------------------------------------------------------------------------
@@ -797,351 +723,3 @@ def check_case(name: str, items: Sequence[Item], camera: Camera, outputs: Output
         summary['flushed_in_camera_pauses'] = len(paused)
     SUMMARY.append('FAULTS ' + ' '.join(f'{key}={value}' for key, value in summary.items()))
     return summary
-
-
-# -- the cases --------------------------------------------------------------------------------
-
-
-def frames_of(sequence: ShakySequence, base: float, indices: Optional[Sequence[int]] = None,
-              truths: Optional[Dict[int, str]] = None, **fields: Any) -> List[Good]:
-    """Return good frames of a sequence, stamped ``base`` + its stamps."""
-    indices = range(len(sequence)) if indices is None else indices
-    truths = {} if truths is None else truths
-    return [Good(lambda i=i: sequence.frame(i), base + float(sequence.stamps[i]),
-                 truth=truths.get(i, KEPT), **fields) for i in indices]
-
-
-def sequence(frames: int, seed: int, **kwargs: Any) -> ShakySequence:
-    """Return a 320x240 sequence at the nominal rate."""
-    return ShakySequence(kwargs.pop('width', WIDTH), kwargs.pop('height', HEIGHT), frames,
-                         fps=NOMINAL_FPS, seed=seed, **kwargs)
-
-
-def freeze_bursts(base: float) -> List[Item]:
-    """Return the same frame repeated 5, 20 and 60 times, each ending in a jump."""
-    shaky = sequence(200, 21, bursts=[FreezeBurst(20, 5, Motion(tx=0.13 * WIDTH)),
-                                      FreezeBurst(45, 20, Motion(ty=-0.14 * HEIGHT)),
-                                      FreezeBurst(100, 60, Motion(theta=0.12))])
-    return frames_of(shaky, base, truths=shaky.expected_freezes)
-
-
-def stall(base: float) -> List[Item]:
-    """Return 30 frames, no frames for 4 x flush_timeout, then 30 more."""
-    frames = frames_of(sequence(60, 22), base)
-    return frames[:30] + [Stall()] + frames[30:]
-
-
-def drops(base: float) -> List[Item]:
-    """Return a stream with 3 and then 10 frames lost (stamp gaps)."""
-    shaky = sequence(90, 23, drops=[Drop(20, 3), Drop(50, 10)])
-    return frames_of(shaky, base, truths=shaky.expected_freezes)
-
-
-def bursts(base: float) -> List[Item]:
-    """Return a stream with bursts of 30 and 20 frames at 10x the rate (under queue_size)."""
-    shaky = sequence(150, 24)
-    return [Good(good.render, good.stamp, truth=KEPT, burst=30 <= i < 60 or 100 <= i < 120)
-            for i, good in enumerate(frames_of(shaky, base))]
-
-
-def out_of_order(base: float) -> List[Item]:
-    """Return swapped pairs, a frame three late, and a jump back (a looping bag)."""
-    shaky = sequence(90, 25)
-    order = list(range(90))
-    for index in (20, 45):
-        order[index], order[index + 1] = order[index + 1], order[index]
-    order[60:65] = [61, 62, 63, 60, 64]
-    return frames_of(shaky, base, order) + frames_of(shaky, base - 5.0, range(15))
-
-
-def resolution_and_encoding(base: float) -> List[Item]:
-    """Return blocks of 20 frames: bgr8, 160x120, mono8, rgb8, mono16, yuv422, then bgr8."""
-    shaky, small = sequence(140, 26), sequence(20, 27, width=160, height=120)
-
-    def converted(index: int, encoding: str) -> Callable[[], np.ndarray]:
-        def render() -> np.ndarray:
-            bgr = shaky.frame(index)
-            grey = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
-            return {'mono8': grey, 'mono16': grey.astype(np.uint16) * 257,
-                    'rgb8': np.ascontiguousarray(bgr[:, :, ::-1])}.get(encoding, bgr)
-        return render
-
-    period = 1.0 / NOMINAL_FPS
-    items: List[Item] = []
-    for block, encoding in enumerate(('bgr8', 'small', 'mono8', 'rgb8', 'mono16', 'yuv422',
-                                      'bgr8')):
-        for offset in range(20):
-            index = block * 20 + offset
-            stamp = base + index * period
-            if encoding == 'small':
-                items.append(Good(lambda i=offset: small.frame(i), stamp, truth=KEPT))
-            else:
-                items.append(Good(converted(index, encoding), stamp, encoding, truth=KEPT))
-    return items
-
-
-def black_featureless_noise(base: float) -> List[Item]:
-    """Return a stream with three black frames, two uniform grey ones and one of noise."""
-    shaky = sequence(70, 28)
-    frames = frames_of(shaky, base)
-    black = np.zeros((HEIGHT, WIDTH, 3), np.uint8)
-    grey = np.full((HEIGHT, WIDTH, 3), 128, np.uint8)
-    noise = np.random.default_rng(5).integers(0, 256, (HEIGHT, WIDTH, 3), dtype=np.uint8)
-    faults = {20: (black, FROZEN), 21: (black, 'repeated_frame'),
-              22: (black, 'repeated_frame'), 30: (grey, FROZEN), 31: (grey, 'repeated_frame'),
-              40: (noise, FROZEN)}
-    for index, (image, truth) in faults.items():
-        frames[index] = Good(lambda image=image: image, frames[index].stamp, truth=truth)
-    for index in (23, 32, 41, 42):  # the first frames after a fault: the core decides
-        frames[index].truth = None
-    return frames
-
-
-def bad_messages(shaky: ShakySequence) -> List[Bad]:
-    """Return one malformed message per way of being wrong (stamp 1.0 s)."""
-    def message(**changes: Any) -> Callable[[], Image]:
-        def build() -> Image:
-            msg = image_message(shaky.frame(0), 1.0, frame_id='malformed')
-            for key, value in changes.items():
-                setattr(msg, key, value)
-            return msg
-        return build
-
-    size = WIDTH * HEIGHT * 3
-    return [
-        Bad(message(data=bytes(size // 2)), 'truncated_data'),
-        Bad(message(step=WIDTH * 3 + 16), 'truncated_data'),
-        Bad(message(step=WIDTH), 'bad_step'),
-        Bad(message(data=bytes(size + 7)), 'oversized_data'),
-        Bad(message(encoding='32FC1'), 'unsupported_encoding'),
-        Bad(message(encoding='bayer_whatever'), 'unsupported_encoding'),
-        Bad(message(encoding=''), 'unsupported_encoding'),
-        Bad(message(height=0, width=0, step=0, data=b''), 'zero_size'),
-        Bad(message(height=HEIGHT, width=0, step=0, data=b''), 'zero_size'),
-        Bad(message(encoding='yuv422', width=7, height=2, step=14, data=bytes(28)),
-            'odd_width'),
-        Bad(message(encoding='mono8', width=8, height=8, step=8, data=bytes(64)),
-            'unusable_image'),
-    ]
-
-
-def malformed(base: float) -> List[Item]:
-    """Return 44 good frames with a malformed message after every fourth."""
-    shaky = sequence(44, 29)
-    items: List[Item] = []
-    bad = bad_messages(shaky)
-    for index, good in enumerate(frames_of(shaky, base)):
-        items.append(good)
-        if index % 4 == 3:
-            items.append(bad[index // 4])
-    return items
-
-
-def driver_restart(base: float) -> List[Item]:
-    """Return 30 frames, the driver's publisher destroyed and created again, 30 more."""
-    frames = frames_of(sequence(60, 30), base)
-    return frames[:30] + [DriverRestart()] + frames[30:]
-
-
-def node_restart(base: float, barrier: bool = False) -> List[Item]:
-    """Return 30 frames, then frames at the nominal rate while the node is restarted."""
-    shaky = sequence(2000, 31)
-    return frames_of(shaky, base, range(30)) + [NodeRestart(
-        lambda k: frames_of(shaky, base, [30 + k])[0], barrier=barrier)]
-
-
-def test_freeze_bursts(camera, outputs, diagnostics, nodes, rss):
-    """A frame repeated 5, 20 and 60 times: repeats flagged repeated_frame, jumps by axis."""
-    result = check_case('freeze_bursts', freeze_bursts(100.0), camera, outputs, diagnostics,
-                        nodes, rss, breaks=Counter())
-    assert result['frozen'] == {'repeated_frame': 85, 'translation_x': 1,
-                                'translation_y': 1, 'rotation': 1}
-
-
-def test_stall_longer_than_flush_timeout(camera, outputs, diagnostics, nodes, rss):
-    """The held frames come out during the stall; the stream then resumes as a new one."""
-    result = check_case('stall', stall(200.0), camera, outputs, diagnostics, nodes, rss,
-                        breaks=Counter())
-    assert result['out'] == 60 and result['frozen'] == {}
-
-
-def test_dropped_frames(camera, outputs, diagnostics, nodes, rss):
-    """Gaps in the stamps are flagged stamp_gap; nothing else is lost or flagged."""
-    result = check_case('drops', drops(300.0), camera, outputs, diagnostics, nodes, rss,
-                        breaks=Counter())
-    assert result['frozen'] == {'stamp_gap': 2}
-
-
-def test_bursts_at_ten_times_the_rate(camera, outputs, diagnostics, nodes, rss):
-    """Frames bunched at 10x the rate queue up and all come out; none is dropped."""
-    result = check_case('bursts', bursts(400.0), camera, outputs, diagnostics, nodes, rss,
-                        breaks=Counter())
-    assert result['out'] == 150 and result['frozen'] == {}
-
-
-def test_out_of_order_and_backwards_stamps(camera, outputs, diagnostics, nodes, rss):
-    """Each stamp going back restarts the pipeline; the late frames still come out."""
-    result = check_case('out_of_order', out_of_order(500.0), camera, outputs, diagnostics,
-                        nodes, rss, breaks=Counter(stamp_backwards=4))
-    assert result['out'] == 105
-
-
-def test_resolution_and_encoding_changes(camera, outputs, diagnostics, nodes, rss):
-    """Each change of size or pixel layout restarts the pipeline; each frame keeps its own."""
-    items = resolution_and_encoding(600.0)
-    check_case('resolution', items, camera, outputs, diagnostics, nodes, rss,
-               breaks=Counter(size_changed=5))
-    layouts = [(encoding, width) for _, encoding, width, *_ in outputs.of('resolution')[0]]
-    assert layouts == ([('bgr8', 320)] * 20 + [('bgr8', 160)] * 20 + [('mono8', 320)] * 20 +
-                       [('rgb8', 320)] * 20 + [('mono16', 320)] * 20 +
-                       [('yuv422', 320)] * 20 + [('bgr8', 320)] * 20)
-
-
-def test_black_featureless_and_noise_frames(camera, outputs, diagnostics, nodes, rss):
-    """Frames without features or of noise are frozen (not tracked) and come out."""
-    check_case('black', black_featureless_noise(700.0), camera, outputs, diagnostics, nodes,
-               rss, breaks=Counter())
-
-
-def test_malformed_messages(camera, outputs, diagnostics, nodes, rss):
-    """Every malformed message is counted by reason; every good frame comes out."""
-    result = check_case('malformed', malformed(800.0), camera, outputs, diagnostics, nodes,
-                        rss, breaks=Counter())
-    assert result['rejected'] == {'truncated_data': 2, 'bad_step': 1, 'oversized_data': 1,
-                                  'unsupported_encoding': 3, 'zero_size': 2, 'odd_width': 1,
-                                  'unusable_image': 1}
-
-
-def test_camera_driver_restart(camera, outputs, diagnostics, nodes, rss):
-    """The publisher is destroyed and created again: frames flow again, nothing is lost."""
-    result = check_case('driver_restart', driver_restart(900.0), camera, outputs, diagnostics,
-                        nodes, rss, breaks=Counter())
-    assert result['out'] == 60
-
-
-def test_corrupt_jpeg(ros, listener, nodes, diagnostics):
-    """A compressed-input node counts undecodable data and outputs every good JPEG."""
-    namespace = f'{nodes.namespace}/jpeg'
-    process = nodes.start(namespace, '-p', 'input_compressed:=true')
-    nodes.others.append(process)
-    jpeg_outputs = Outputs(listener, 'jpeg/')
-    camera = Camera(ros, nodes, jpeg_outputs, 'jpeg/image_raw/compressed', CompressedImage)
-    shaky = sequence(36, 33)
-    ok, data = cv2.imencode('.jpg', shaky.frame(0))
-    jpeg = data.tobytes()
-    noise = np.random.default_rng(9).integers(0, 256, 5000, dtype=np.uint8).tobytes()
-
-    def compressed(payload: bytes, form: str = 'jpeg') -> Callable[[], CompressedImage]:
-        def build() -> CompressedImage:
-            msg = CompressedImage(format=form, data=payload)
-            set_stamp(msg.header, 1.0)
-            return msg
-        return build
-
-    corrupt = [Bad(compressed(jpeg[:len(jpeg) * 3 // 10]), 'undecodable_compressed'),
-               Bad(compressed(jpeg[:200]), 'undecodable_compressed'),
-               Bad(compressed(noise), 'undecodable_compressed'),
-               Bad(compressed(jpeg[:2] + noise), 'undecodable_compressed'),
-               Bad(compressed(b''), 'undecodable_compressed'),
-               Bad(compressed(noise, 'png'), 'undecodable_compressed')]
-    items: List[Item] = []
-    for index, good in enumerate(frames_of(shaky, 1000.0, encoding='jpeg')):
-        items.append(good)
-        if index % 6 == 5:
-            items.append(corrupt[index // 6])
-    result = check_case('jpeg', items, camera, jpeg_outputs, diagnostics, nodes, None,
-                        breaks=Counter(), node_name=process.name)
-    assert result['rejected'] == {'undecodable_compressed': 6} and result['out'] == 36
-    assert {encoding for _, encoding, *_ in jpeg_outputs.of('jpeg')[0]} == {'bgr8'}
-    assert process.stop() == 0, process.log()
-
-
-def flush_bursts(base: float) -> List[Item]:
-    """Return 20 blocks of 15 frames, each stamped earlier than the last (a looping bag)."""
-    shaky = sequence(300, 34)
-    return [item for block in range(20)
-            for item in frames_of(shaky, base - block, range(15 * block, 15 * block + 15))]
-
-
-def test_flush_bursts_with_default_transport(ros, listener, nodes, diagnostics):
-    """Nineteen flushes of 11 frames at once: no image and no per-frame message is lost."""
-    namespace = f'{nodes.namespace}/defaults'
-    env = {key: value for key, value in nodes.env.items()
-           if key != 'FASTRTPS_DEFAULT_PROFILES_FILE'}
-    process = nodes.start(namespace, env=env)
-    nodes.others.append(process)
-    burst_outputs = Outputs(listener, 'defaults/')
-    camera = Camera(ros, nodes, burst_outputs, 'defaults/image_raw')
-    result = check_case('flush_bursts', flush_bursts(1200.0), camera, burst_outputs,
-                        diagnostics, nodes, None, breaks=Counter(stamp_backwards=19),
-                        node_name=process.name)
-    assert result['out'] == 300
-    assert process.stop() == 0, process.log()
-
-
-def test_stabilizer_restart_while_the_camera_keeps_going(camera, outputs, diagnostics, nodes,
-                                                         rss):
-    """SIGINT flushes what the node took; a new node takes every frame once it subscribed."""
-    result = check_case('node_restart', node_restart(1100.0), camera, outputs, diagnostics,
-                        nodes, None)
-    assert result['taken_by_new_node'] >= 40 and result['frozen'] == {}
-
-
-def mixed(base: float, restart: bool) -> List[Item]:
-    """Return every fault in one stream (the node restart last), stamps moving on."""
-    parts = (freeze_bursts, bursts, malformed, out_of_order, stall, resolution_and_encoding,
-             drops, driver_restart, black_featureless_noise)
-    items: List[Item] = []
-    for part in parts:
-        goods = [item for item in items if isinstance(item, Good)]
-        start = (max(good.stamp for good in goods) if goods else base) + 1.0 / NOMINAL_FPS
-        new = part(0.0)
-        first = min(item.stamp for item in new if isinstance(item, Good))
-        shifted = part(start - first)
-        for item in [item for item in shifted if isinstance(item, Good)][:2]:
-            item.truth = None  # it follows another part's last frame
-        items += shifted
-    if restart:
-        items += [Stall()] + node_restart(base + 1000.0, barrier=True)[-1:]
-    return items
-
-
-def test_all_faults_mixed(camera, outputs, diagnostics, nodes, rss):
-    """All faults in one stream, twice: nothing lost, the second run peaks no higher in RSS."""
-    first = check_case('mixed_1', mixed(2000.0, False), camera, outputs, diagnostics, nodes,
-                       rss)
-    second = check_case('mixed_2', mixed(4000.0, True), camera, outputs, diagnostics, nodes,
-                        rss)
-    assert second['rss_peak_mib'] <= first['rss_peak_mib'] + RSS_ROUND_MARGIN_MIB
-    assert second['taken_by_new_node'] >= 40
-
-
-def test_raw_image_parsing_reads_what_rclpy_serializes():
-    """The recorder's CDR reader gets the fields rclpy would deserialize."""
-    from rclpy.serialization import serialize_message
-    image = np.arange(7 * 5 * 3, dtype=np.uint8).reshape(5, 7, 3)
-    for frame_id in ('', 'a', 'abcd', 'camera_frame'):
-        msg = image_message(image, 12.000000345, 'rgb8', frame_id)
-        assert parse_image(serialize_message(msg)) == (
-            frame_id, 12_000_000_345, 'rgb8', 7, 5, digest(image.tobytes()))
-
-
-def test_short_soak_in_ci_form():
-    """
-    stabilizer_soak, CI form: 320x240 bgr8 at 30 fps for 21 s, all out, RSS flat.
-
-    Not 720p: a CI machine of this kind measured 8 ms for one 720p warpAffine (the reference
-    figure is 3 ms) and, on a slow moment of its host, 28 ms a frame in the node at 640x480;
-    there neither this package nor its previous release keeps up with 720p at 30 fps. The
-    test asserts the behaviour (every frame out, memory flat) at a load such a machine
-    carries; ``stabilizer_soak`` measures 720p and more.
-    """
-    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
-    run = subprocess.run(
-        [sys.executable, '-m', 'stabilizer_ros.bench.soak', '--size', '320x240', '--fps', '30',
-         '--minutes', '0.35', '--interval', '4'], env=env, capture_output=True, text=True,
-        timeout=240)
-    print(run.stdout[-3000:])
-    assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
-    assert 'verdict: PASS' in run.stdout
-    assert 'sustained cam0: 630 in, 630 out' in run.stdout

@@ -2,18 +2,17 @@
 
 import json
 import os
-from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
 
+from bagtools import image_msg, read_topics, ROS2, TOPIC, write_ros2_bag
 import cv2
 import numpy as np
 import pytest
-from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag1 import Writer as Writer1
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import Reader, Writer
 from rosbags.typesys import get_typestore, Stores
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.cli import ToolError
@@ -21,9 +20,7 @@ from stabilizer_ros.core import Motion, Stabilizer, StabilizerConfig
 from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 from stabilizer_ros.offline import stabilize_bag as bag_tool
 
-ROS2 = get_typestore(Stores.ROS2_JAZZY)
 ROS1 = get_typestore(Stores.ROS1_NOETIC)
-TOPIC = '/cam/image_raw'
 FRAMES = 40
 
 
@@ -34,57 +31,12 @@ def sequence():
                          bursts=[FreezeBurst(15, 4, Motion(ty=-0.14 * 240))])
 
 
-def image_msg(types, image: np.ndarray, stamp: float, compressed: bool = False):
-    """Build a (compressed) image message of a typestore."""
-    t = types.types
-    sec, nanosec = divmod(round(stamp * 1e9), 1_000_000_000)
-    fields = {'stamp': t['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
-              'frame_id': 'cam'}
-    if 'seq' in [name for name, _ in types.fielddefs['std_msgs/msg/Header'][1]]:
-        fields['seq'] = 0
-    header = t['std_msgs/msg/Header'](**fields)
-    if compressed:
-        data = np.frombuffer(cv2.imencode('.jpg', image)[1].tobytes(), np.uint8)
-        return t['sensor_msgs/msg/CompressedImage'](header=header, format='jpeg', data=data)
-    return t['sensor_msgs/msg/Image'](header=header, height=image.shape[0],
-                                      width=image.shape[1], encoding='bgr8', is_bigendian=0,
-                                      step=image.shape[1] * 3, data=image.reshape(-1))
-
-
-def write_ros2_bag(path: Path, sequence, storage: str = 'sqlite3', compressed: bool = False,
-                   corrupt: tuple = (), topic: str = TOPIC) -> None:
-    """Write the sequence and a chatter topic into a ROS 2 bag."""
-    msgtype = 'sensor_msgs/msg/CompressedImage' if compressed else 'sensor_msgs/msg/Image'
-    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
-    with Writer(path, version=9, storage_plugin=plugin) as writer:
-        images = writer.add_connection(topic, msgtype, typestore=ROS2)
-        chatter = writer.add_connection('/chatter', 'std_msgs/msg/String', typestore=ROS2)
-        for index, (image, stamp) in enumerate(sequence):
-            log_time = round(stamp * 1e9)
-            raw = ROS2.serialize_cdr(image_msg(ROS2, image, stamp, compressed), msgtype)
-            writer.write(images, log_time, raw[:40] if index in corrupt else raw)
-            writer.write(chatter, log_time + 1, ROS2.serialize_cdr(
-                ROS2.types['std_msgs/msg/String'](data=f'hello {index}'), 'std_msgs/msg/String'))
-
-
-def read_topics(path: Path) -> dict:
-    """Return every topic's deserialized messages (None where corrupt) and bag times."""
-    topics = {}
-    with AnyReader([path], default_typestore=ROS2) as reader:
-        for connection, log_time, raw in reader.messages():
-            try:
-                msg = reader.deserialize(raw, connection.msgtype)
-            except AnyReaderError:
-                msg = None
-            topics.setdefault(connection.topic, []).append((log_time, msg))
-    return topics
-
-
 def stamps(messages) -> list:
     """Return the header stamps of (time, message) pairs."""
     return [conversions.stamp_seconds(msg.header.stamp) for _, msg in messages]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
 def test_round_trip_keeps_every_topic_and_adds_the_outputs(tmp_path, sequence, storage):
     """One stabilized frame per input with its stamp and bag time; other topics unchanged."""
@@ -111,6 +63,7 @@ def test_round_trip_keeps_every_topic_and_adds_the_outputs(tmp_path, sequence, s
     assert report['itf_after'] > report['itf_before']
 
 
+@pytest.mark.slow
 def test_ros1_bag_and_compressed_images(tmp_path, sequence):
     """A ROS 1 bag of CompressedImage is converted, decoded, stabilized and copied."""
     path = tmp_path / 'flight.bag'
@@ -134,6 +87,7 @@ def test_ros1_bag_and_compressed_images(tmp_path, sequence):
     assert stamps(stabilized) == pytest.approx(list(sequence.stamps), abs=1e-6)
 
 
+@pytest.mark.slow
 def test_corrupt_messages_are_skipped_and_counted(tmp_path, sequence):
     """Truncated messages are reported and skipped; every good frame still comes out."""
     write_ros2_bag(tmp_path / 'in', sequence, corrupt=(5, 30))
@@ -167,6 +121,7 @@ def test_bad_choices_are_clear_errors(tmp_path, sequence):
         bag_tool.stabilize_bag(tmp_path / 'two', tmp_path / 'out2')
 
 
+@pytest.mark.slow
 def test_command_line_writes_report_plot_and_video(tmp_path, sequence):
     """The command writes the JSON report with its stable keys, the plot and the video."""
     write_ros2_bag(tmp_path / 'in', sequence)
@@ -187,6 +142,7 @@ def test_command_line_writes_report_plot_and_video(tmp_path, sequence):
     assert bag_tool.main([str(tmp_path / 'in'), str(tmp_path / 'out')]) == 1
 
 
+@pytest.mark.slow
 def test_interrupted_run_leaves_a_valid_bag(tmp_path):
     """SIGINT mid-run exits 130 and leaves a closed bag holding the frames done."""
     long = ShakySequence(320, 240, 600, seed=2)

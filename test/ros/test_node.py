@@ -18,6 +18,7 @@ from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 from stabilizer_ros.ros.node import StabilizerNode
 import yaml
 
+pytestmark = pytest.mark.ros
 WIDTH, HEIGHT = 320, 240
 
 
@@ -61,6 +62,7 @@ def sequence():
                          bursts=[FreezeBurst(20, 4, Motion(tx=0.13 * WIDTH))])
 
 
+@pytest.mark.slow
 def test_stream_matches_core(harness, sequence):
     """Every frame comes out once, in order, stamped as its source, identical to the core."""
     node = start_node(harness, flush_timeout=0.3)
@@ -185,6 +187,7 @@ def _bad_messages(good: np.ndarray) -> Dict[str, Image]:
     }
 
 
+@pytest.mark.slow
 def test_bad_input_is_counted_and_good_frames_still_come_out(harness, sequence):
     """Each malformed message is rejected by reason; every good frame comes out."""
     node = start_node(harness, flush_timeout=0.3)
@@ -256,7 +259,7 @@ def test_resolution_change_and_backwards_stamp_lose_nothing(harness, sequence):
 
 def test_params_file_holds_every_parameter_with_its_default(harness):
     """config/stabilizer.yaml lists exactly the declared parameters, at their defaults."""
-    path = Path(__file__).resolve().parents[1] / 'config' / 'stabilizer.yaml'
+    path = Path(__file__).resolve().parents[2] / 'config' / 'stabilizer.yaml'
     tree = yaml.safe_load(path.read_text())['stabilizer']['ros__parameters']
 
     def flatten(prefix: str, values: dict) -> Dict[str, object]:

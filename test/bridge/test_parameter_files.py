@@ -7,7 +7,7 @@ from stabilizer_ros.bridge.parameter_files import generated_files, main, paramet
 from stabilizer_ros.bridge.settings import all_specs, load_params_file, Settings
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize('path', sorted(generated_files()), ids=str)

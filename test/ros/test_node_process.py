@@ -16,7 +16,8 @@ from stabilizer_ros.bench.node_benchmark import node_command
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.evaluation.synthetic import png_bomb, ShakySequence
 
-ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.ros
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
@@ -35,6 +36,7 @@ def call(harness: RosHarness, client, request):
     return future.result()
 
 
+@pytest.mark.slow
 def test_process_serves_parameters_and_flushes_on_sigint(harness, tmp_path):
     """Frames flow between processes, parameters change over the service, SIGINT flushes."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
@@ -111,6 +113,7 @@ def bomb():
     return png_bomb(BOMB_SIDE, BOMB_SIDE)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('limit', [None, BOMB_SIDE * BOMB_SIDE])
 def test_decompression_bombs_leave_memory_bounded(harness, bomb, limit):
     """
