@@ -19,7 +19,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from .run import summary_lines, write_outputs
 from .stabilize_bag import stabilize_bag, TYPESTORE
-from ..cli import format_size, size_type
+from ..cli import format_size, INTERRUPTED, size_type
 from ..core import Motion
 from ..evaluation import metrics
 from ..evaluation.synthetic import Drop, FreezeBurst, ShakySequence
@@ -195,6 +195,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         report = stabilize_bag(args.out / 'flight_bag', args.out / 'stabilized_bag', TOPIC,
                                video=args.out / 'side_by_side.mp4')
         write_outputs(report, args.out / 'report.json', args.out / 'trajectory.png')
+    except KeyboardInterrupt:
+        print(f'stabilizer_demo: interrupted; what was written is in {args.out}/',
+              file=sys.stderr)
+        return INTERRUPTED
     finally:
         record_written(args.out)
     print(f'stabilizer_ros demo: generated {format_size(args.size)} shaky drone-like flight, '
@@ -204,7 +208,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print('  ' + line)
     print(f'  written to {args.out}/: stabilized_bag/, report.json, trajectory.png, '
           'side_by_side.mp4')
-    return 0
+    return INTERRUPTED if report['interrupted'] else 0
 
 
 if __name__ == '__main__':

@@ -220,7 +220,7 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
                 destination.unlink()
             plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
             total = sum(c.msgcount for c in reader.connections if c.topic == chosen)
-            fps = (total - 1) / (reader.duration * 1e-9) if reader.duration > 0 else 30.0
+            fps = _frame_rate(reader, chosen)
             side = SideBySide(video, fps) if video is not None else None
             progress = Progress(total, progress_stream)
             writer = Writer(destination, version=9, storage_plugin=plugin)
@@ -239,6 +239,23 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
     report = job.run.report(job.rejected, job.stop_requested)
     report.update(topic=chosen, output_topics=output_topics(chosen))
     return report
+
+
+def _frame_rate(reader: Reader, topic: str, samples: int = 60) -> float:
+    """
+    Return the topic's frame rate from the median interval of its first messages.
+
+    A median, so that a gap (dropped frames, a paused camera) does not slow the video down.
+    """
+    connections = [c for c in reader.connections if c.topic == topic]
+    times = []
+    for _, timestamp, _ in reader.messages(connections=connections):
+        times.append(timestamp)
+        if len(times) > samples:
+            break
+    intervals = np.diff(times)
+    intervals = intervals[intervals > 0]
+    return 1e9 / float(np.median(intervals)) if intervals.size else 30.0
 
 
 @contextmanager

@@ -2,7 +2,10 @@
 
 import argparse
 from collections import Counter
+import os
 from pathlib import Path
+import shutil
+import subprocess
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
@@ -22,7 +25,9 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
     """
     Stabilize a video file into another one of the same size and frame rate.
 
-    Frames are stamped ``index / fps``.
+    Frames are stamped ``index / fps``. The source's audio track is copied into the output
+    (re-encoded to AAC when the container refuses a copy); the report's ``audio`` says
+    ``kept``, ``none`` or ``dropped (why)``.
 
     :param source: mp4, avi, mkv, ... file OpenCV can read
     :param destination: output file; ``.mkv``/``.avi`` are written lossless (FFV1)
@@ -73,7 +78,45 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
         capture.release()
     if not run.per_frame:
         raise ToolError(f'{source}: no frame could be read')
-    return run.report(rejected, interrupted)
+    audio = keep_audio(source, destination)
+    if audio.startswith('dropped'):
+        print(f'warning: {destination}: audio track {audio}', file=sys.stderr)
+    report = run.report(rejected, interrupted)
+    report['audio'] = audio
+    return report
+
+
+def keep_audio(source: Path, destination: Path) -> str:
+    """
+    Copy the source's audio track into the written video, with ffmpeg.
+
+    The output has one frame per input frame at the input's rate, so the track stays in sync.
+
+    :param source: the input video
+    :param destination: the video written (replaced by the muxed one on success)
+    :return: ``kept``, ``none`` (the source has no audio) or ``dropped (why)``
+    """
+    ffprobe, ffmpeg = shutil.which('ffprobe'), shutil.which('ffmpeg')
+    if ffprobe is None or ffmpeg is None:
+        return 'dropped (ffmpeg is not on the PATH; install it to keep the audio)'
+    probe = subprocess.run([ffprobe, '-v', 'error', '-select_streams', 'a', '-show_entries',
+                            'stream=index', '-of', 'csv=p=0', str(source)],
+                           capture_output=True, text=True)
+    if probe.returncode != 0 or not probe.stdout.strip():
+        return 'none' if probe.returncode == 0 else 'dropped (ffprobe cannot read the source)'
+    muxed = destination.with_name(f'.{destination.stem}.audio{destination.suffix}')
+    why = ''
+    for audio_codec in ('copy', 'aac'):
+        mux = subprocess.run([ffmpeg, '-hide_banner', '-nostdin', '-loglevel', 'error', '-y',
+                              '-i', str(destination), '-i', str(source), '-map', '0:v:0',
+                              '-map', '1:a', '-c:v', 'copy', '-c:a', audio_codec,
+                              str(muxed)], capture_output=True, text=True)
+        if mux.returncode == 0:
+            os.replace(muxed, destination)
+            return 'kept'
+        why = (mux.stderr.strip().splitlines() or ['ffmpeg failed'])[-1]
+    muxed.unlink(missing_ok=True)
+    return f'dropped (ffmpeg: {why})'
 
 
 class _Output:

@@ -1,7 +1,13 @@
 """The demo command-line tool runs, prints its summary and writes its files."""
 
-import pytest
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
 
+import cv2
+import pytest
 from stabilizer_ros.offline import demo
 
 pytestmark = pytest.mark.usefixtures('restore_opencv_threads')
@@ -21,6 +27,25 @@ def test_demo_runs_and_prints_the_summary(capsys, tmp_path):
     for name in ('flight_bag', 'stabilized_bag', 'report.json', 'trajectory.png',
                  'side_by_side.mp4'):
         assert (out_folder / name).exists()
+    video = cv2.VideoCapture(str(out_folder / 'side_by_side.mp4'))
+    assert video.get(cv2.CAP_PROP_FPS) == pytest.approx(30.0), 'the dropped frames slow it'
+
+
+@pytest.mark.slow
+def test_ctrl_c_exits_130_without_a_traceback(tmp_path):
+    """SIGINT while the demo stabilizes stops it with status 130 and one line, no traceback."""
+    process = subprocess.Popen([str(Path(sys.executable).parent / 'stabilizer_demo'),
+                                '--frames', '2000', '--size', '320x240', '--out',
+                                str(tmp_path / 'demo')], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (tmp_path / 'demo' / 'stabilized_bag').exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert 'Traceback' not in err
 
 
 def test_too_few_frames_is_a_usage_error(capsys):

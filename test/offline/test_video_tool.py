@@ -1,6 +1,7 @@
 """stabilize_video on video files written here with OpenCV."""
 
 import io
+import shutil
 
 import cv2
 import pytest
@@ -52,3 +53,34 @@ def test_side_by_side_and_refusals(clip, tmp_path):
         video_tool.stabilize_video(tmp_path / 'text.mp4', tmp_path / 'x.mkv')
     with pytest.raises(ToolError, match='unknown video extension'):
         video_tool.stabilize_video(clip, tmp_path / 'x.gif', progress_stream=io.StringIO())
+
+
+def audio_codecs(path):
+    """Return the codec names of a file's audio streams, by ffprobe."""
+    import subprocess
+    probe = subprocess.run(['ffprobe', '-v', 'error', '-select_streams', 'a', '-show_entries',
+                            'stream=codec_name', '-of', 'csv=p=0', str(path)],
+                           capture_output=True, text=True, check=True)
+    return probe.stdout.split()
+
+
+@pytest.mark.skipif(not shutil.which('ffmpeg'), reason='needs ffmpeg')
+@pytest.mark.parametrize('suffix', ['.mkv', '.mp4'])
+def test_audio_track_is_kept(tmp_path, clip, suffix):
+    """A source's audio goes into the output (copied or re-encoded); none is said as none."""
+    import subprocess
+    with_audio = tmp_path / 'with_audio.mkv'
+    subprocess.run(['ffmpeg', '-v', 'error', '-i', str(clip), '-f', 'lavfi', '-i',
+                    'sine=frequency=440:duration=2', '-c:v', 'copy', '-c:a', 'libopus',
+                    '-shortest', str(with_audio)], check=True)
+    assert audio_codecs(with_audio) == ['opus']
+    out = tmp_path / f'out{suffix}'
+    report = video_tool.stabilize_video(with_audio, out, progress_stream=io.StringIO())
+    assert report['audio'] == 'kept'
+    assert len(audio_codecs(out)) == 1
+    assert frames_of(out)[0] == 50
+    assert sorted(path.name for path in tmp_path.iterdir()) == sorted(['with_audio.mkv',
+                                                                       out.name])
+    silent = video_tool.stabilize_video(clip, tmp_path / 'silent.mkv',
+                                        progress_stream=io.StringIO())
+    assert silent['audio'] == 'none' and audio_codecs(tmp_path / 'silent.mkv') == []
