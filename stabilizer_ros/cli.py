@@ -1,5 +1,5 @@
 """
-What every command-line tool shares: reading sizes and counts, and checking paths before work.
+What every command-line tool shares: reading sizes and counts, checking paths, writing JSON.
 
 A mistake on the command line is refused by the tool's argparse parser (exit status 2) before
 any work starts, with a sentence naming the problem and what to do; a file that exists but
@@ -7,9 +7,11 @@ cannot be used is the tool's own error (exit status 1). Neither is ever a Python
 """
 
 import argparse
+import json
+import math
 import os
 from pathlib import Path
-from typing import Callable, Iterable, List, Mapping, Optional, Tuple
+from typing import Any, Callable, Iterable, List, Mapping, Optional, Tuple
 
 MIN_SIDE = 16  # the core's smallest frame side (Stabilizer refuses smaller images)
 MAX_SIDE = 8192  # beyond 8K a generated frame only exhausts memory
@@ -230,3 +232,28 @@ def first_line(error: BaseException) -> str:
     """
     lines = [line.strip() for line in str(error).splitlines() if line.strip()]
     return lines[0] if lines else type(error).__name__
+
+
+def json_ready(value: Any) -> Any:
+    """
+    Replace the numbers JSON lacks (NaN, infinities) by null, in nested results.
+
+    :param value: a number, or dicts, lists and tuples of them (nested to any depth)
+    :return: the same, every non-finite float replaced by None, tuples made lists
+    """
+    if isinstance(value, dict):
+        return {key: json_ready(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(item) for item in value]
+    return None if isinstance(value, float) and not math.isfinite(value) else value
+
+
+def json_text(value: Any, indent: int) -> str:
+    """
+    Return results as strict JSON, what every ``--json`` and report file holds.
+
+    :param value: the results (see :func:`json_ready`)
+    :param indent: spaces per level
+    :return: the JSON text, NaN and infinities written as null
+    """
+    return json.dumps(json_ready(value), indent=indent, allow_nan=False)
