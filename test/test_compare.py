@@ -6,10 +6,12 @@ import shutil
 
 import numpy as np
 import pytest
-from stabilizer_ros.evaluation import compare
+from stabilizer_ros.evaluation import compare, compare_scoring, compare_tools
 
 HAVE_FFMPEG = shutil.which('ffmpeg') is not None
 SMALL = ['--frames', '40', '--generated-size', '320x240']
+METRIC_KEYS = ('itf', 'itf_central', 'stability_translation', 'stability_rotation',
+               'cropping_ratio', 'distortion')
 
 
 def run(tmp_path, *extra: str) -> dict:
@@ -33,7 +35,7 @@ def test_every_tool_on_the_generated_clip(tmp_path, capsys):
         values = tools[name]
         assert values['frames'] == 40, name
         assert values['fps'] > 0 and values['cpu_seconds'] >= 0, name
-        for key in compare.METRIC_KEYS + ('jitter_attenuation',):
+        for key in METRIC_KEYS + ('jitter_attenuation',):
             assert values[key] is not None and math.isfinite(values[key]), (name, key)
         assert 0 < values['cropping_ratio'] <= 1 and 0 < values['distortion'] <= 1
     for name in compare.DELAY_TOOLS:
@@ -44,9 +46,6 @@ def test_every_tool_on_the_generated_clip(tmp_path, capsys):
     assert ours['jolts'] <= tools[compare.PAPER]['jolts']
     assert ours['jitter_attenuation'] < 0.3
     assert tools[compare.PAPER]['cropping_ratio'] > 0.99  # no zoom
-    goal = report['goals']['generated_320x240']
-    assert goal['fps_ratio'] == pytest.approx(ours['fps'] / tools[compare.VIDSTAB_FFMPEG]['fps'])
-    assert 'goal 4x' in capsys.readouterr().out
 
 
 def test_missing_tools_are_skipped_with_what_to_install(tmp_path, capsys):
@@ -59,16 +58,15 @@ def test_missing_tools_are_skipped_with_what_to_install(tmp_path, capsys):
     assert "'numpy<2'" in skipped[compare.VIDSTAB_PY]
     assert set(report['clips']['generated_320x240']['tools']) == {
         compare.OURS, compare.PAPER, *compare.DELAY_TOOLS}
-    assert report['goals'] == {}
     assert 'skipped ffmpeg vid.stab: ffmpeg not found' in capsys.readouterr().out
 
 
 def test_jitter_attenuation_of_the_input_itself_is_one(tmp_path):
     """Scored as its own output, the input keeps all its jitter: the ratio is 1."""
     clip = compare.generated_clip(tmp_path, 40, 320, 240)
-    result = compare.Result(frames=40)
-    compare.score(clip, result, [np.copy(frame) for frame in clip.frames], 0.8,
-                  compare.input_steps(clip))
+    result = compare_tools.Result(frames=40)
+    compare_scoring.score(clip, result, [np.copy(frame) for frame in clip.frames], 0.8,
+                          compare_scoring.input_steps(clip))
     assert result.values['jitter_attenuation'] == pytest.approx(1.0, abs=0.02)
     assert result.values['jolts'] == 0
     assert result.values['cropping_ratio'] == pytest.approx(1.0, abs=1e-3)
@@ -81,8 +79,8 @@ def test_jitter_attenuation_sees_a_fixed_zoom_as_no_jitter(tmp_path):
     center = ((320 - 1) / 2.0, (240 - 1) / 2.0)
     zoom = cv2.getRotationMatrix2D(center, 0.0, 1.1)
     zoomed = [cv2.warpAffine(frame, zoom, (320, 240)) for frame in clip.frames]
-    result = compare.Result(frames=40)
-    compare.score(clip, result, zoomed, 0.8, compare.input_steps(clip))
+    result = compare_tools.Result(frames=40)
+    compare_scoring.score(clip, result, zoomed, 0.8, compare_scoring.input_steps(clip))
     assert result.values['cropping_ratio'] == pytest.approx(1 / 1.1, abs=0.01)
     assert result.values['jitter_attenuation'] == pytest.approx(1.0, abs=0.05)
 

@@ -12,7 +12,7 @@ from rosbags.typesys import get_typestore, Stores
 from stabilizer_ros.core import image_center, IntentionConfig, Motion
 from stabilizer_ros.core.intention import intention_at
 from stabilizer_ros.evaluation import evaluate
-from stabilizer_ros.evaluation import metrics
+from stabilizer_ros.evaluation import paper_metrics, standard_metrics, tracking
 
 ROS2 = get_typestore(Stores.ROS2_JAZZY)
 WIDTH, HEIGHT = 320, 240
@@ -49,13 +49,13 @@ def test_parameter_rmse_hand_case():
     reference = [Motion(), Motion(), Motion()]
     estimated = [Motion(1.01, 0.0, 3.0, 0.0), Motion(0.99, 0.02, -3.0, 4.0),
                  Motion(1.0, 0.0, 100.0, 0.0)]
-    errors = metrics.parameter_rmse(estimated, reference, frames=[0, 1])
+    errors = paper_metrics.parameter_rmse(estimated, reference, frames=[0, 1])
     assert errors == pytest.approx({'scale': 0.01, 'theta': math.sqrt(0.0002), 'tx': 3.0,
                                     'ty': math.sqrt(8.0)})
-    assert metrics.parameter_rmse(reference, reference) == dict.fromkeys(metrics.PARAMETERS,
-                                                                         0.0)
+    assert paper_metrics.parameter_rmse(reference, reference) == dict.fromkeys(
+        paper_metrics.PARAMETERS, 0.0)
     with pytest.raises(ValueError):
-        metrics.parameter_rmse(estimated, reference[:2])
+        paper_metrics.parameter_rmse(estimated, reference[:2])
 
 
 def test_parameter_rmse_of_the_estimates_on_a_generated_sequence(shaky_small, shaky_small_run):
@@ -63,11 +63,11 @@ def test_parameter_rmse_of_the_estimates_on_a_generated_sequence(shaky_small, sh
     kept = [frame.index for frame in shaky_small_run if frame.index > 0
             and not frame.freeze.frozen]
     assert len(kept) == len(shaky_small) - 1
-    errors = metrics.parameter_rmse([frame.inter_frame for frame in shaky_small_run],
-                                    shaky_small.true_inter_frame, kept)
+    errors = paper_metrics.parameter_rmse([frame.inter_frame for frame in shaky_small_run],
+                                          shaky_small.true_inter_frame, kept)
     assert errors['tx'] < 0.1 and errors['ty'] < 0.1
     assert errors['theta'] < 5e-4 and errors['scale'] < 5e-4
-    assert errors['tx'] == pytest.approx(metrics.rmse(
+    assert errors['tx'] == pytest.approx(paper_metrics.rmse(
         [shaky_small_run[i].inter_frame.tx for i in kept],
         [shaky_small.true_inter_frame[i].tx for i in kept]))
 
@@ -78,7 +78,7 @@ def test_all_samples_intention_is_the_core_filter_with_a_whole_window():
     count = 60
     values = np.cumsum(rng.normal(0.0, [0.002, 0.003, 2.0, 1.5], (count, 4)), axis=0)
     path = [Motion.from_vector(row) for row in values]
-    ideal = metrics.all_samples_intention(path)
+    ideal = paper_metrics.all_samples_intention(path)
     config = IntentionConfig(window_before=count, window_after=count)
     for index in range(count):
         assert ideal[index].vector() == pytest.approx(intention_at(values, index, config),
@@ -88,10 +88,10 @@ def test_all_samples_intention_is_the_core_filter_with_a_whole_window():
 def test_all_samples_intention_keeps_a_line_and_a_single_frame():
     """A steady pan is its own intention, and one frame is left as it is."""
     line = [Motion(1.001 ** k, 0.002 * k, 1.5 * k - 4.0, -0.5 * k) for k in range(25)]
-    for ideal, motion in zip(metrics.all_samples_intention(line), line):
+    for ideal, motion in zip(paper_metrics.all_samples_intention(line), line):
         assert ideal.vector() == pytest.approx(motion.vector(), abs=1e-9)
-    assert metrics.all_samples_intention([Motion(tx=3.0)]) == [Motion(tx=3.0)]
-    assert metrics.all_samples_intention([]) == []
+    assert paper_metrics.all_samples_intention([Motion(tx=3.0)]) == [Motion(tx=3.0)]
+    assert paper_metrics.all_samples_intention([]) == []
 
 
 @pytest.mark.parametrize('matrix, scale, distortion', [
@@ -103,17 +103,17 @@ def test_all_samples_intention_keeps_a_line_and_a_single_frame():
 ])
 def test_scale_and_distortion_hand_cases(matrix, scale, distortion):
     """Scale is sqrt|det A| and distortion the singular value ratio, whatever the rotation."""
-    assert metrics.scale_and_distortion(matrix) == pytest.approx((scale, distortion))
+    assert standard_metrics.scale_and_distortion(matrix) == pytest.approx((scale, distortion))
 
 
 def test_fit_homography_of_identical_frames_is_the_identity():
     """Identical frames fit the identity; a featureless frame fits nothing."""
     image = texture()
-    assert metrics.fit_homography(image, image.copy()) == pytest.approx(np.eye(3), abs=1e-6)
+    assert tracking.fit_homography(image, image.copy()) == pytest.approx(np.eye(3), abs=1e-6)
     flat = np.full((HEIGHT, WIDTH), 90, np.uint8)
-    assert metrics.fit_homography(flat, flat) is None
+    assert tracking.fit_homography(flat, flat) is None
     with pytest.raises(ValueError):
-        metrics.fit_homography(image, image[:-2])
+        tracking.fit_homography(image, image[:-2])
 
 
 @pytest.mark.parametrize('matrix', [
@@ -125,19 +125,19 @@ def test_fit_homography_of_identical_frames_is_the_identity():
 def test_fit_homography_recovers_a_known_warp(matrix):
     """A known warp is recovered to a few hundredths of a pixel, and so its scale."""
     image = texture()
-    fitted = metrics.fit_homography(image, warped(image, matrix))
+    fitted = tracking.fit_homography(image, warped(image, matrix))
     corners = np.array([[0, 0, 1], [WIDTH - 1, 0, 1], [0, HEIGHT - 1, 1],
                         [WIDTH - 1, HEIGHT - 1, 1]], np.float64).T
     mapped = fitted @ corners
     assert mapped[:2] / mapped[2] == pytest.approx((matrix @ corners)[:2], abs=0.3)
-    assert metrics.scale_and_distortion(fitted) == pytest.approx(
-        metrics.scale_and_distortion(matrix), abs=2e-3)
+    assert standard_metrics.scale_and_distortion(fitted) == pytest.approx(
+        standard_metrics.scale_and_distortion(matrix), abs=2e-3)
 
 
 def test_cropping_meter_on_known_warps():
     """Cropping is 1/scale clipped to 1 per pair, averaged; distortion is the worst pair's."""
     image = texture()
-    meter = metrics.CroppingMeter()
+    meter = standard_metrics.CroppingMeter()
     assert math.isnan(meter.cropping_ratio) and math.isnan(meter.distortion)
     meter.add(image, image)
     meter.add(image, warped(image, Motion(1.25).matrix(CENTER)))
@@ -160,19 +160,20 @@ def sinusoid(count, cycles, amplitude=1.0):
                                               (20, 0.0), (49, 0.0)])
 def test_low_frequency_ratio_of_a_pure_sinusoid(cycles, expected):
     """A sinusoid of 1 to 5 whole cycles is all low band (components 2-6); above, none."""
-    assert metrics.low_frequency_ratio(sinusoid(100, cycles, 7.0) + 3.0) == pytest.approx(
+    assert standard_metrics.low_frequency_ratio(sinusoid(100, cycles, 7.0) + 3.0) == pytest.approx(
         expected, abs=1e-9)
 
 
 def test_low_frequency_ratio_of_a_mixture_and_edge_cases():
     """Energies add: amplitudes 1 and 0.5 give 1 / 1.25; still and short series are special."""
     mixture = sinusoid(90, 2) + sinusoid(90, 17, 0.5)
-    assert metrics.low_frequency_ratio(mixture) == pytest.approx(0.8)
-    assert metrics.low_frequency_ratio(np.full(50, 4.0)) == 1.0
-    assert metrics.low_frequency_ratio((-1.0) ** np.arange(50)) == 0.0
-    assert math.isnan(metrics.low_frequency_ratio(np.arange(12.0)))
-    assert not math.isnan(metrics.low_frequency_ratio(np.arange(13.0)))
-    assert metrics.low_frequency_ratio(sinusoid(60, 8), components=8) == pytest.approx(1.0)
+    assert standard_metrics.low_frequency_ratio(mixture) == pytest.approx(0.8)
+    assert standard_metrics.low_frequency_ratio(np.full(50, 4.0)) == 1.0
+    assert standard_metrics.low_frequency_ratio((-1.0) ** np.arange(50)) == 0.0
+    assert math.isnan(standard_metrics.low_frequency_ratio(np.arange(12.0)))
+    assert not math.isnan(standard_metrics.low_frequency_ratio(np.arange(13.0)))
+    assert standard_metrics.low_frequency_ratio(sinusoid(60, 8), components=8) == \
+        pytest.approx(1.0)
 
 
 def steps_of(path):
@@ -188,11 +189,11 @@ def test_stability_scores_of_a_known_path():
     ty = sinusoid(count, 3, 3.0) + sinusoid(count, 17, 1.0)
     theta = sinusoid(count, 4, 0.02) + sinusoid(count, 30, 0.01)
     path = [Motion(1.0, a, x, y) for a, x, y in zip(theta, tx, ty)]
-    translation, rotation = metrics.stability_scores(steps_of(path), CENTER)
+    translation, rotation = standard_metrics.stability_scores(steps_of(path), CENTER)
     assert translation == pytest.approx(0.9, abs=1e-6)
     assert rotation == pytest.approx(0.8, abs=1e-6)
     roll_only = [Motion(theta=a) for a in theta]
-    scores = metrics.stability_scores(steps_of(roll_only), CENTER)
+    scores = standard_metrics.stability_scores(steps_of(roll_only), CENTER)
     assert scores == pytest.approx((1.0, 0.8), abs=1e-6)
 
 
@@ -206,16 +207,16 @@ def shifted_frames(tx, ty):
 def test_stability_meter_on_frames_with_a_known_path():
     """Frames following a slow sinusoid score near 1, fast shake near 0."""
     count = 40
-    slow = metrics.StabilityMeter()
+    slow = standard_metrics.StabilityMeter()
     for frame in shifted_frames(sinusoid(count, 2, 12.0), sinusoid(count, 1, 6.0)):
         slow.add(frame)
     assert slow.frames == count and slow.failed == 0
     assert slow.value[0] == pytest.approx(1.0, abs=0.01)
-    fast = metrics.StabilityMeter()
+    fast = standard_metrics.StabilityMeter()
     for frame in shifted_frames(sinusoid(count, 15, 4.0), sinusoid(count, 11, 4.0)):
         fast.add(frame)
     assert fast.value[0] < 0.02
-    assert all(math.isnan(value) for value in metrics.StabilityMeter().value)
+    assert all(math.isnan(value) for value in standard_metrics.StabilityMeter().value)
 
 
 def test_objective_metrics_on_a_generated_sequence(shaky_small_frames, shaky_small_run):
@@ -228,7 +229,7 @@ def test_objective_metrics_on_a_generated_sequence(shaky_small_frames, shaky_sma
     assert set(after) == set(before) | {'cropping_ratio', 'distortion'}
     assert counts['pairs'] == len(original) and counts['failed_pairs'] == 0
     assert after['itf'] > before['itf'] + 5.0
-    assert after['itf_central'] == pytest.approx(metrics.itf(stabilized, 0.8))
+    assert after['itf_central'] == pytest.approx(paper_metrics.itf(stabilized, 0.8))
     assert after['stability_translation'] > before['stability_translation']
     assert after['stability_rotation'] > before['stability_rotation']
     expected = np.mean([min(1.0, 1.0 / (1.1 * frame.correction.scale))
@@ -323,14 +324,14 @@ def test_evaluate_tool_on_a_bag_pairs_by_stamp(small_pair, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert 'pairs by stamp' in printed and f'pairs {len(original) - 1} (fit failed 0)' in printed
     kept = [image for index, image in enumerate(stabilized) if index != lost]
-    cropping, stability = metrics.CroppingMeter(), metrics.StabilityMeter()
+    cropping, stability = standard_metrics.CroppingMeter(), standard_metrics.StabilityMeter()
     for index, image in enumerate(stabilized):
         if index != lost:
             cropping.add(original[index], image)
             stability.add(image)
     written = json.loads(out_json.read_text())
     assert written['stabilized'] == pytest.approx({
-        'itf': metrics.itf(kept), 'itf_central': metrics.itf(kept, 0.8),
+        'itf': paper_metrics.itf(kept), 'itf_central': paper_metrics.itf(kept, 0.8),
         'stability_translation': stability.value[0], 'stability_rotation': stability.value[1],
         'cropping_ratio': cropping.cropping_ratio, 'distortion': cropping.distortion})
     expected, _ = evaluate.evaluate(enumerate(original), enumerate(stabilized))

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from stabilizer_ros.core import image_center, Motion
-from stabilizer_ros.evaluation import metrics
+from stabilizer_ros.evaluation import jolts, paper_metrics
 
 
 def test_psnr_of_identical_images_is_infinite():
     """Identical images have an infinite PSNR."""
     image = np.arange(64, dtype=np.uint8).reshape(8, 8)
-    assert metrics.psnr(image, image.copy()) == math.inf
+    assert paper_metrics.psnr(image, image.copy()) == math.inf
 
 
 @pytest.mark.parametrize('difference, peak', [(10, 255.0), (1, 255.0), (100, 1000.0)])
@@ -22,15 +22,15 @@ def test_psnr_of_known_mse(difference, peak):
     first = np.full((6, 9), 20, np.uint16)
     second = first + difference
     expected = 10.0 * math.log10(peak ** 2 / difference ** 2)
-    assert metrics.psnr(first, second, peak) == pytest.approx(expected)
-    assert metrics.psnr(second, first, peak) == pytest.approx(expected)
+    assert paper_metrics.psnr(first, second, peak) == pytest.approx(expected)
+    assert paper_metrics.psnr(second, first, peak) == pytest.approx(expected)
 
 
 def test_psnr_does_not_wrap_uint8():
     """Differences are taken without uint8 wrap-around."""
     first = np.zeros((4, 4), np.uint8)
     second = np.full((4, 4), 255, np.uint8)
-    assert metrics.psnr(first, second) == pytest.approx(0.0)
+    assert paper_metrics.psnr(first, second) == pytest.approx(0.0)
 
 
 def test_itf_skips_identical_pairs():
@@ -39,11 +39,11 @@ def test_itf_skips_identical_pairs():
     second = np.full((10, 10), 60, np.uint8)
     third = np.full((10, 10), 80, np.uint8)
     frames = [first, first, second, second, second, third]
-    expected = (metrics.psnr(first, second) + metrics.psnr(second, third)) / 2.0
-    assert metrics.itf(frames) == pytest.approx(expected)
-    assert math.isnan(metrics.itf([first, first, first]))
-    assert math.isnan(metrics.itf([first]))
-    assert math.isnan(metrics.itf([]))
+    expected = (paper_metrics.psnr(first, second) + paper_metrics.psnr(second, third)) / 2.0
+    assert paper_metrics.itf(frames) == pytest.approx(expected)
+    assert math.isnan(paper_metrics.itf([first, first, first]))
+    assert math.isnan(paper_metrics.itf([first]))
+    assert math.isnan(paper_metrics.itf([]))
 
 
 def test_itf_converts_colour_to_grey_and_honours_region():
@@ -51,12 +51,12 @@ def test_itf_converts_colour_to_grey_and_honours_region():
     rng = np.random.default_rng(1)
     colour = [rng.integers(0, 256, (40, 60, 3), dtype=np.uint8) for _ in range(3)]
     grey = [cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY) for frame in colour]
-    assert metrics.itf(colour) == pytest.approx(metrics.itf(grey))
-    inner = [metrics.central_region(frame, 0.5) for frame in grey]
-    assert metrics.itf(grey, region=0.5) == pytest.approx(metrics.itf(inner))
+    assert paper_metrics.itf(colour) == pytest.approx(paper_metrics.itf(grey))
+    inner = [paper_metrics.central_region(frame, 0.5) for frame in grey]
+    assert paper_metrics.itf(grey, region=0.5) == pytest.approx(paper_metrics.itf(inner))
     border_only = [np.pad(np.full((20, 30), 9, np.uint8), ((10, 10), (15, 15)),
                           constant_values=value) for value in (0, 100)]
-    assert math.isnan(metrics.itf(border_only, region=0.5))
+    assert math.isnan(paper_metrics.itf(border_only, region=0.5))
 
 
 @pytest.mark.parametrize('shape, fraction, expected', [
@@ -68,7 +68,7 @@ def test_itf_converts_colour_to_grey_and_honours_region():
 def test_central_region_shape(shape, fraction, expected):
     """The crop keeps the given fraction of width and height, centred."""
     image = np.zeros(shape, np.uint8)
-    region = metrics.central_region(image, fraction)
+    region = paper_metrics.central_region(image, fraction)
     assert region.shape == expected
     top = (shape[0] - expected[0]) // 2
     left = (shape[1] - expected[1]) // 2
@@ -79,16 +79,16 @@ def test_central_region_shape(shape, fraction, expected):
 def test_jitter_of_identical_paths_is_zero():
     """A path has no jitter against itself, even when it moves."""
     path = [Motion(1.0 + 0.01 * k, 0.1 * k, 3.0 * k, -k) for k in range(10)]
-    assert metrics.jitter(path, path) == 0.0
+    assert paper_metrics.jitter(path, path) == 0.0
 
 
 def test_jitter_ignores_a_constant_offset_and_a_single_step():
     """A constant offset is no jitter; one step counts once among the frame pairs."""
     optimal = [Motion(tx=float(k)) for k in range(5)]
     offset = [Motion(tx=k + 4.0, ty=-2.0) for k in range(5)]
-    assert metrics.jitter(offset, optimal) == pytest.approx(0.0)
+    assert paper_metrics.jitter(offset, optimal) == pytest.approx(0.0)
     step = [Motion(tx=float(k) + (3.0 if k >= 2 else 0.0)) for k in range(5)]
-    assert metrics.jitter(step, optimal) == pytest.approx(math.sqrt(9.0 / 4.0))
+    assert paper_metrics.jitter(step, optimal) == pytest.approx(math.sqrt(9.0 / 4.0))
 
 
 def test_jitter_of_alternating_error_is_twice_the_amplitude():
@@ -96,23 +96,24 @@ def test_jitter_of_alternating_error_is_twice_the_amplitude():
     optimal = [Motion(tx=2.0 * k, ty=float(k)) for k in range(12)]
     in_x = [Motion(tx=o.tx + (-1.0) ** k, ty=o.ty) for k, o in enumerate(optimal)]
     in_y = [Motion(tx=o.tx, ty=o.ty - (-1.0) ** k) for k, o in enumerate(optimal)]
-    assert metrics.jitter(in_x, optimal) == pytest.approx(2.0)
-    assert metrics.jitter(in_y, optimal) == pytest.approx(2.0)
+    assert paper_metrics.jitter(in_x, optimal) == pytest.approx(2.0)
+    assert paper_metrics.jitter(in_y, optimal) == pytest.approx(2.0)
 
 
 def test_jitter_counts_only_pairs_of_counted_frames():
     """Only changes between two consecutive counted frames enter the RMS."""
     optimal = [Motion() for _ in range(6)]
     derived = [Motion(tx=value) for value in (0.0, 1.0, 100.0, 101.0, 103.0, 104.0)]
-    assert metrics.jitter(derived, optimal, [0, 1, 3, 4, 5]) == pytest.approx(
+    assert paper_metrics.jitter(derived, optimal, [0, 1, 3, 4, 5]) == pytest.approx(
         math.sqrt((1.0 + 4.0 + 1.0) / 3.0))
 
 
 def test_rmse_hand_case():
     """RMSE of a hand case."""
-    assert metrics.rmse([1.0, 2.0, 3.0], [1.0, 2.0, 5.0]) == pytest.approx(math.sqrt(4.0 / 3.0))
-    assert metrics.rmse([1, -1], [0, 0]) == pytest.approx(1.0)
-    assert metrics.rmse([0.5], [0.5]) == 0.0
+    assert paper_metrics.rmse([1.0, 2.0, 3.0], [1.0, 2.0, 5.0]) == pytest.approx(
+        math.sqrt(4.0 / 3.0))
+    assert paper_metrics.rmse([1, -1], [0, 0]) == pytest.approx(1.0)
+    assert paper_metrics.rmse([0.5], [0.5]) == 0.0
 
 
 def test_frame_step_is_the_largest_corner_displacement(shaky_vga_frames):
@@ -125,8 +126,8 @@ def test_frame_step_is_the_largest_corner_displacement(shaky_vga_frames):
     corners = np.array([[0, 0], [width - 1, 0], [0, height - 1], [width - 1, height - 1]], float)
     matrix = motion.matrix(image_center(width, height))
     expected = np.linalg.norm(corners @ matrix[:2, :2].T + matrix[:2, 2] - corners, axis=1).max()
-    assert metrics.frame_step(image, moved) == pytest.approx(expected, abs=0.3)
-    meter = metrics.StepMeter(max_side=320)
+    assert jolts.frame_step(image, moved) == pytest.approx(expected, abs=0.3)
+    meter = jolts.StepMeter(max_side=320)
     for frame in (image, moved, moved):
         meter.add(frame)
     assert meter.steps[0] == pytest.approx(expected, abs=0.6)
@@ -135,5 +136,5 @@ def test_frame_step_is_the_largest_corner_displacement(shaky_vga_frames):
 
 def test_jolt_count_counts_only_steps_well_over_the_input():
     """A jolt is an output step more than 2 px over the input's; unfitted pairs do not count."""
-    assert metrics.jolt_count([1.0, 5.0, 3.0, math.nan], [3.5, 5.0, 1.0, 9.0]) == 1
-    assert metrics.jolt_count([1.0, 1.0], [4.0]) == 1
+    assert jolts.jolt_count([1.0, 5.0, 3.0, math.nan], [3.5, 5.0, 1.0, 9.0]) == 1
+    assert jolts.jolt_count([1.0, 1.0], [4.0]) == 1

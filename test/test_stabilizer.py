@@ -8,7 +8,7 @@ import pytest
 
 from stabilizer_ros.core import image_center, Motion, Stabilizer, StabilizerConfig
 from stabilizer_ros.core.stabilizer import STAGES
-from stabilizer_ros.evaluation import metrics
+from stabilizer_ros.evaluation import paper_metrics as metrics
 from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from stabilizer_ros.core import Motion, StabilizerConfig
-from stabilizer_ros.evaluation import metrics, sweep
+from stabilizer_ros.evaluation import paper_metrics, sweep
 from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 
 
@@ -39,7 +39,7 @@ def test_measure_steps_refuses_a_broken_stream():
 
 def test_steady_pan_sequence_keeps_the_base_jitter():
     """The steady sequence's intention is a line, and its jitter is the base sequence's."""
-    steady = sweep.SteadyPanSequence(160, 120, 30, seed=4)
+    steady = ShakySequence(160, 120, 30, seed=4, motion='steady')
     base = ShakySequence(160, 120, 30, seed=4)
     assert [motion.tx for motion in steady.intended_path] == pytest.approx(
         [0.3 * k for k in range(30)])
@@ -75,7 +75,7 @@ def test_limits_convert_pixels_at_the_corner():
 @pytest.fixture(scope='module')
 def steady_sweep():
     """Return a 12-window sweep of a 100-frame 320x240 steady-pan sequence."""
-    sequence = sweep.SteadyPanSequence(320, 240, 100, seed=2)
+    sequence = ShakySequence(320, 240, 100, seed=2, motion='steady')
     frames = [sequence.frame(index) for index in range(len(sequence))]
     return sweep.sweep(frames, sequence.stamps, 12)
 
@@ -88,7 +88,7 @@ def test_sweep_of_a_generated_sequence_has_the_papers_shape(steady_sweep):
     assert steady_sweep.input_itf + 5.0 < itf[0] < steady_sweep.all_samples_itf - 1.0
     assert np.all(np.abs(itf[4:] - steady_sweep.all_samples_itf) < 0.5)
     assert np.ptp(itf[6:]) < 0.3 < itf[3] - itf[0]
-    for name in metrics.PARAMETERS:
+    for name in paper_metrics.PARAMETERS:
         curve = np.array([row.rmse[name] for row in rows])
         assert curve[-3:].mean() < 0.5 * curve[:2].mean()
         assert curve[0] - curve[5] > 2.0 * np.ptp(curve[-4:])

@@ -17,8 +17,8 @@ import sys
 import cv2
 import pytest
 
-from stabilizer_ros.evaluation.evaluate import read_video_file
 from stabilizer_ros.evaluation.synthetic import ShakySequence
+from stabilizer_ros.evaluation.video_io import load_video as read_video_file
 from stabilizer_ros.offline.demo import write_bag
 
 BIN = Path(sys.executable).parent

@@ -18,7 +18,7 @@ import numpy as np
 
 from ..cli import int_type, INTERRUPTED, size_type
 from ..core import Motion, StabilizedFrame, Stabilizer, StabilizerConfig
-from ..evaluation import metrics
+from ..evaluation.paper_metrics import step_jitter
 from ..evaluation.synthetic import ForwardFlight, pose_step
 
 
@@ -39,7 +39,7 @@ def attenuation(flight: ForwardFlight, corrections: Dict[int, Motion], first: in
         camera.append(step)
         shown.append(corrections[index - 1].inverse().then(step).then(corrections[index]))
         intended.append(pose_step(flight.intended(index - 1), flight.intended(index)))
-    return metrics.step_jitter(shown, intended) / metrics.step_jitter(camera, intended)
+    return step_jitter(shown, intended) / step_jitter(camera, intended)
 
 
 def largest_value(frame: StabilizedFrame) -> float:

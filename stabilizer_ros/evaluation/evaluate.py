@@ -5,26 +5,25 @@ ORIGINAL and STABILIZED are each a video file or ``BAG:TOPIC``: a ROS 1 ``.bag``
 ROS 2 bag directory, and a ``sensor_msgs/Image`` or ``CompressedImage`` topic in it. For both
 videos it prints the ITF (full frame and central region) and the translation and rotation
 stability scores, and for the stabilized one the cropping ratio and distortion
-(:mod:`stabilizer_ros.evaluation.metrics` defines each). Frame i of the stabilized video is paired
-with frame i of the original; when both are bags, frames are paired by header stamp instead,
-so a dropped message does not shift every later pair.
+(:mod:`~stabilizer_ros.evaluation.paper_metrics` and
+:mod:`~stabilizer_ros.evaluation.standard_metrics` define each). Frame i of the stabilized
+video is paired with frame i of the original; when both are bags, frames are paired by header
+stamp instead, so a dropped message does not shift every later pair.
 """
 
 import argparse
-import json
 import math
 from pathlib import Path
 import sys
-from typing import Any, Dict, Iterable, Iterator, List, Optional, Sequence, Tuple
+from typing import Dict, Iterable, Iterator, List, Optional, Sequence, Tuple
 
-import cv2
 import numpy as np
-from rosbags.highlevel import AnyReader, AnyReaderError
-from rosbags.typesys import get_typestore, Stores
 
-from . import metrics
+from .paper_metrics import ItfMeter
+from .standard_metrics import CroppingMeter, StabilityMeter
+from .video_io import video_frames
 from ..bridge.conversions import compressed_to_array, image_to_array
-from ..cli import bag_problem, check_paths, first_line, INTERRUPTED
+from ..cli import bag_problem, check_paths, first_line, INTERRUPTED, json_text, ToolError
 
 BAG_SUFFIXES = ('.bag', '.db3', '.mcap')
 IMAGE_TYPE = 'sensor_msgs/msg/Image'
@@ -32,7 +31,7 @@ COMPRESSED_TYPE = 'sensor_msgs/msg/CompressedImage'
 Keyed = Tuple[int, np.ndarray]
 
 
-class EvaluationError(RuntimeError):
+class EvaluationError(ToolError):
     """A source that cannot be read, with a sentence for the user."""
 
 
@@ -61,41 +60,6 @@ def parse_source(text: str) -> Tuple[Path, Optional[str]]:
     raise EvaluationError(f'no such file: {text} (give a video file, or BAG:TOPIC)')
 
 
-def read_video(path: Path) -> Iterator[np.ndarray]:
-    """
-    Yield the frames of a video file.
-
-    :param path: any file OpenCV's video reader opens
-    :return: an iterator of HxWx3 uint8 BGR frames
-    :raises EvaluationError: when the file cannot be opened as a video
-    """
-    capture = cv2.VideoCapture(str(path))
-    if not capture.isOpened():
-        raise EvaluationError(f'cannot open {path} as a video')
-    try:
-        while True:
-            ok, frame = capture.read()
-            if not ok:
-                return
-            yield frame
-    finally:
-        capture.release()
-
-
-def read_video_file(path: Path) -> Tuple[List[np.ndarray], float]:
-    """
-    Read every frame of a video file into memory, with its frame rate.
-
-    :param path: any file OpenCV's video reader opens
-    :return: the frames and the frame rate (30 fps when the file does not say)
-    :raises EvaluationError: when the file cannot be opened as a video
-    """
-    capture = cv2.VideoCapture(str(path))
-    fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
-    capture.release()
-    return list(read_video(path)), fps
-
-
 def read_bag(path: Path, topic: str) -> Iterator[Keyed]:
     """
     Yield the images of one bag topic with their header stamps, in bag order.
@@ -106,6 +70,9 @@ def read_bag(path: Path, topic: str) -> Iterator[Keyed]:
     :raises EvaluationError: when the path is not a readable bag, or the topic is missing or
         holds no images
     """
+    from rosbags.highlevel import AnyReader, AnyReaderError  # only bags need rosbags
+    from rosbags.typesys import get_typestore, Stores
+
     if path.is_file() and path.suffix in BAG_SUFFIXES[1:]:
         path = path.parent
     problem = bag_problem(path, 'a video file is named without :TOPIC')
@@ -147,7 +114,7 @@ def read_source(text: str, by_stamp: bool) -> Iterator[Keyed]:
     """
     path, topic = parse_source(text)
     if topic is None:
-        yield from enumerate(read_video(path))
+        yield from enumerate(video_frames(path))
     elif by_stamp:
         yield from read_bag(path, topic)
     else:
@@ -158,9 +125,9 @@ class StreamMeter:
     """The no-reference metrics of one stream: ITF, central ITF, stability."""
 
     def __init__(self, region: float) -> None:
-        self.full = metrics.ItfMeter()
-        self.central = metrics.ItfMeter(region)
-        self.stability = metrics.StabilityMeter()
+        self.full = ItfMeter()
+        self.central = ItfMeter(region)
+        self.stability = StabilityMeter()
 
     def add(self, frame: np.ndarray) -> None:
         self.full.add(frame)
@@ -189,7 +156,7 @@ def evaluate(original: Iterable[Keyed], stabilized: Iterable[Keyed],
         ``interrupted`` (1 when Ctrl-C stopped the reading: the metrics cover the frames read)
     """
     streams = {'original': StreamMeter(region), 'stabilized': StreamMeter(region)}
-    cropping = metrics.CroppingMeter()
+    cropping = CroppingMeter()
     frames = {'original': 0, 'stabilized': 0}
     sources = {'original': iter(original), 'stabilized': iter(stabilized)}
     current = {name: next(source, None) for name, source in sources.items()}
@@ -255,18 +222,6 @@ def format_table(results: Dict[str, Dict[str, float]], counts: Dict[str, int],
     return lines
 
 
-def json_ready(value: Any) -> Any:
-    """
-    Replace NaN, which JSON lacks, by null, in nested dicts of results.
-
-    :param value: a number, or a dict of them (nested to any depth)
-    :return: the same with every NaN float replaced by None
-    """
-    if isinstance(value, dict):
-        return {key: json_ready(item) for key, item in value.items()}
-    return None if isinstance(value, float) and math.isnan(value) else value
-
-
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """
     Evaluate a stabilized video against its original and print the table.
@@ -295,7 +250,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     try:
         results, counts = evaluate(read_source(args.original, by_stamp),
                                    read_source(args.stabilized, by_stamp), args.region)
-    except (EvaluationError, ValueError) as error:
+    except (ToolError, ValueError) as error:
         print(f'stabilizer_evaluate: {first_line(error)}', file=sys.stderr)
         return 1
     except KeyboardInterrupt:
@@ -313,7 +268,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f'  warning: {counts["frames_original"]} original frames against '
               f'{counts["frames_stabilized"]} stabilized ones', file=sys.stderr)
     if args.json is not None:
-        args.json.write_text(json.dumps(json_ready(results), indent=2) + '\n')
+        args.json.write_text(json_text(results, indent=2) + '\n')
     return INTERRUPTED if counts['interrupted'] else 0
 
 

@@ -4,11 +4,11 @@
 For N = 1 .. ``--max-window`` the input is stabilized with N frames before and N after each
 frame in the intention window. For every N it reports the ITF of the result and the RMSE of
 each motion parameter of its intention against the all-samples intention (the paper's eq. 11;
-:func:`stabilizer_ros.evaluation.metrics.all_samples_intention`), plots them as the paper's Fig. 3
-(ITF) and Fig. 4 (RMSE), and reports the knee: the smallest N from which every curve stays
-within a stated tolerance of the all-samples result: the ITF within ``--tolerance-db`` of the
-all-samples ITF, and each RMSE under ``--tolerance-px`` of displacement at the frame corner
-(see :func:`limits` and :func:`knee`).
+:func:`~stabilizer_ros.evaluation.paper_metrics.all_samples_intention`), plots them as the
+paper's Fig. 3 (ITF) and Fig. 4 (RMSE), and reports the knee: the smallest N from which every
+curve stays within a stated tolerance of the all-samples result: the ITF within
+``--tolerance-db`` of the all-samples ITF, and each RMSE under ``--tolerance-px`` of
+displacement at the frame corner (see :func:`limits` and :func:`knee`).
 
 The motion is measured once: the measured steps (and each freeze decision) do not depend on
 the window. Per N only the intention is filtered again and the frames warped again, with the
@@ -27,14 +27,15 @@ from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from . import metrics
-from .evaluate import EvaluationError, read_video_file
-from .synthetic import ShakySequence
+from .paper_metrics import all_samples_intention, itf, parameter_rmse, PARAMETERS
+from .synthetic import MOTIONS, ShakySequence
+from .video_io import load_video
+from ..cli import check_paths, input_problem, INTERRUPTED, size_type, ToolError
 from ..core import Motion, Stabilizer, StabilizerConfig
 from ..core.compensation import Compensator
 from ..core.stabilizer import paper_corrections
 
-CSV_COLUMNS = ('window', 'itf') + tuple(f'rmse_{name}' for name in metrics.PARAMETERS)
+CSV_COLUMNS = ('window', 'itf') + tuple(f'rmse_{name}' for name in PARAMETERS)
 UNITS = {'scale': 'ratio', 'theta': 'rad', 'tx': 'px', 'ty': 'px'}
 
 
@@ -64,25 +65,9 @@ class SweepResult:
         :return: ``{'itf': (values for N = 1..max, all-samples ITF), 'rmse_tx': (..., 0.0)}``
         """
         curves = {'itf': ([row.itf for row in self.rows], self.all_samples_itf)}
-        for name in metrics.PARAMETERS:
+        for name in PARAMETERS:
             curves[f'rmse_{name}'] = ([row.rmse[name] for row in self.rows], 0.0)
         return curves
-
-
-class SteadyPanSequence(ShakySequence):
-    """
-    A :class:`ShakySequence` whose intended path is a steady pan: no weave, roll or zoom.
-
-    The jitter, scene, noise and events are the base sequence's. This is the setting in
-    which the all-samples filter is the ideal one (a drone flying or hovering steadily): the
-    least-squares line through the whole path is then the intended path itself.
-    """
-
-    def _paths(self, count: int, amplitude: float) -> Tuple[List[Motion], np.ndarray]:
-        # ShakySequence's hook for its (intended, jitter) paths; test_sweep checks it holds.
-        _, jitter = super()._paths(count, amplitude)
-        pan = 1.2 * self.width / 640.0
-        return [Motion(tx=pan * k) for k in range(count)], jitter
 
 
 PAPER_FILTERS = ('moving_average', 'gaussian')
@@ -183,20 +168,20 @@ def sweep(frames: Sequence[np.ndarray], stamps: Sequence[float], max_window: int
     config = config or StabilizerConfig()
     steps = measure_steps(frames, stamps, config)
     path = cumulative_path(steps)
-    ideal = metrics.all_samples_intention(path)
+    ideal = all_samples_intention(path)
     rows = []
     for window in range(1, max_window + 1):
         corrections = window_corrections(steps, window, config)
         intention = [measured.then(correction)
                      for measured, correction in zip(path, corrections)]
         rows.append(SweepRow(
-            window, metrics.itf(stabilized_frames(frames, corrections, config), region),
-            metrics.parameter_rmse(intention, ideal)))
+            window, itf(stabilized_frames(frames, corrections, config), region),
+            parameter_rmse(intention, ideal)))
     ideal_corrections = [measured.inverse().then(intended)
                          for measured, intended in zip(path, ideal)]
     height, width = frames[0].shape[:2]
-    return SweepResult(rows, metrics.itf(frames, region),
-                       metrics.itf(stabilized_frames(frames, ideal_corrections, config), region),
+    return SweepResult(rows, itf(frames, region),
+                       itf(stabilized_frames(frames, ideal_corrections, config), region),
                        width, height)
 
 
@@ -270,7 +255,7 @@ def write_csv(result: SweepResult, path: Path) -> None:
         writer.writerow(CSV_COLUMNS)
         for row in result.rows:
             writer.writerow([row.window, row.itf] + [row.rmse[name] for name in
-                                                     metrics.PARAMETERS])
+                                                     PARAMETERS])
 
 
 def plot(result: SweepResult, found: Dict[str, Optional[int]], allowed: Dict[str, float],
@@ -303,7 +288,7 @@ def plot(result: SweepResult, found: Dict[str, Optional[int]], allowed: Dict[str
                      label=f'knee of every curve N = {found["all"]}')
     axes.set(xlabel='window N', ylabel='ITF (dB)', title='ITF against the window (Fig. 3)')
     axes.legend(loc='lower right')
-    for index, name in enumerate(metrics.PARAMETERS):
+    for index, name in enumerate(PARAMETERS):
         axes = figure.add_subplot(grid[1 + index // 2, index % 2])
         axes.plot(windows, [row.rmse[name] for row in result.rows], 'o-', markersize=3)
         axes.axhline(allowed[f'rmse_{name}'], linestyle='--', color='grey', label='limit')
@@ -319,21 +304,6 @@ def plot(result: SweepResult, found: Dict[str, Optional[int]], allowed: Dict[str
 def _mark_knee(axes: Any, window: Optional[int]) -> None:
     if window is not None:
         axes.axvline(window, linestyle=':', color='red', label=f'knee N = {window}')
-
-
-def read_video(path: Path) -> Tuple[List[np.ndarray], np.ndarray]:
-    """
-    Read every frame of a video file into memory, with stamps from its frame rate.
-
-    :param path: any file OpenCV's video reader opens
-    :return: the frames and their stamps (seconds; 30 fps when the file does not say)
-    :raises ValueError: when the file cannot be read
-    """
-    try:
-        frames, fps = read_video_file(path)
-    except EvaluationError as error:
-        raise ValueError(str(error)) from error
-    return frames, np.arange(len(frames)) / fps
 
 
 def format_table(result: SweepResult, found: Dict[str, Optional[int]],
@@ -373,8 +343,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     :param argv: command-line arguments (``sys.argv[1:]`` by default)
     :return: process exit code
     """
-    from ..cli import check_paths, input_problem, INTERRUPTED, size_type
-
     summary = __doc__.strip().splitlines()[0].replace('``', '')
     parser = argparse.ArgumentParser(description=summary)
     parser.add_argument('input', nargs='?', help='a video file, or the word generated')
@@ -390,7 +358,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='knee: largest ITF difference to the all-samples result, dB')
     parser.add_argument('--region', type=float, default=1.0,
                         help='fraction of width and height, centred, that the ITF counts')
-    parser.add_argument('--motion', choices=('steady', 'weave'), default='steady',
+    parser.add_argument('--motion', choices=MOTIONS, default='steady',
                         help='generated intended path: a steady pan, or the weaving pan with '
                         'roll and zoom of the demo sequence')
     parser.add_argument('--size', type=size_type(), default=(640, 480),
@@ -428,18 +396,18 @@ def _run(args: argparse.Namespace, generated: bool) -> int:
     """Sweep what the parsed arguments name, print the table and write the outputs."""
     if generated:
         width, height = args.size
-        kind = SteadyPanSequence if args.motion == 'steady' else ShakySequence
-        sequence = kind(width, height, args.frames, seed=args.seed)
+        sequence = ShakySequence(width, height, args.frames, seed=args.seed, motion=args.motion)
         frames = [sequence.frame(index) for index in range(len(sequence))]
         stamps = sequence.stamps
         title = (f'generated {width}x{height}, {len(frames)} frames, {args.motion} pan, '
                  f'seed {args.seed}')
     else:
         try:
-            frames, stamps = read_video(Path(args.input))
-        except ValueError as error:
+            frames, fps = load_video(Path(args.input))
+        except ToolError as error:
             print(f'stabilizer_sweep: {error}', file=sys.stderr)
             return 1
+        stamps = np.arange(len(frames)) / fps
         if len(frames) < 3:
             print(f'stabilizer_sweep: {args.input} has {len(frames)} frames; at least 3 are '
                   'needed', file=sys.stderr)

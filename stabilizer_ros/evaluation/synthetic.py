@@ -19,6 +19,7 @@ from ..core.config import FreezeConfig
 from ..core.geometry import image_center, Motion
 
 _NOISE_FIELDS = 7
+MOTIONS = ('steady', 'weave')  # the intended paths a ShakySequence can follow
 
 
 @dataclass(frozen=True)
@@ -44,7 +45,7 @@ class ShakySequence:
     def __init__(self, width: int = 640, height: int = 480, frames: int = 200,
                  fps: float = 30.0, seed: int = 1, jitter_px: float = 4.0,
                  bursts: Sequence[FreezeBurst] = (), drops: Sequence[Drop] = (),
-                 channels: int = 3, noise: float = 1.0) -> None:
+                 channels: int = 3, noise: float = 1.0, motion: str = 'weave') -> None:
         """
         Lay out the sequence and its truth.
 
@@ -58,11 +59,19 @@ class ShakySequence:
         :param drops: dropped-frame gaps to inject
         :param channels: 1 (mono8) or 3 (bgr8)
         :param noise: standard deviation of the sensor noise, grey levels
+        :param motion: the intended path: ``weave``, a slow pan with a gentle weave, roll and
+            zoom; or ``steady``, the same pan alone (the setting in which the all-samples
+            intention is the ideal one, as for a drone flying or hovering steadily). The
+            jitter, scene, noise and events do not depend on it.
+        :raises ValueError: for another ``motion``, or events that do not fit the sequence
         """
+        if motion not in MOTIONS:
+            raise ValueError(f'motion {motion!r}: use one of {", ".join(MOTIONS)}')
         _check_events(frames, bursts, drops)
         self.width, self.height, self.fps = width, height, fps
         self._rng = np.random.default_rng(seed)
         self._channels = channels
+        self._motion = motion
         delivered = _delivered_camera_frames(frames, drops, bursts)
         camera_frames = delivered[-1] + 1
         intended, jitter = self._paths(camera_frames, jitter_px * width / 640.0)
@@ -116,11 +125,15 @@ class ShakySequence:
         k = np.arange(count, dtype=np.float64)
         rng = self._rng
         pan = 1.2 * self.width / 640.0
-        intended = np.stack([
-            0.02 * np.sin(2 * math.pi * k / 400.0),
-            0.03 * np.sin(2 * math.pi * k / 300.0),
-            pan * k + 20.0 * np.sin(2 * math.pi * k / 250.0),
-            15.0 * np.sin(2 * math.pi * k / 180.0 + 1.0)], axis=1)
+        if self._motion == 'steady':
+            intended = np.stack([np.zeros(count), np.zeros(count), pan * k, np.zeros(count)],
+                                axis=1)
+        else:
+            intended = np.stack([
+                0.02 * np.sin(2 * math.pi * k / 400.0),
+                0.03 * np.sin(2 * math.pi * k / 300.0),
+                pan * k + 20.0 * np.sin(2 * math.pi * k / 250.0),
+                15.0 * np.sin(2 * math.pi * k / 180.0 + 1.0)], axis=1)
         jitter = np.zeros((count, 4))
         for column, size in ((0, 0.002), (1, 0.004), (2, amplitude), (3, amplitude)):
             for frequency in rng.uniform(0.2, 0.48, size=3):

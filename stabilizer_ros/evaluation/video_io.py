@@ -1,13 +1,22 @@
-"""Video files for the offline and evaluation tools: a writer per extension, FFV1 via ffmpeg."""
+"""
+Video files for the offline and evaluation tools, and the 8-bit frames they hold.
+
+One reader (:class:`VideoReader`, with :func:`video_frames` and :func:`load_video` for its two
+uses), a writer per extension (FFV1 via ffmpeg), and the conversions of any image the core
+accepts to 8-bit BGR (for files) and 8-bit grey (for the metrics). ``vidstab_worker.py`` reads
+its video on its own: it runs in the ``vidstab`` venv, which cannot import this package.
+"""
 
 from pathlib import Path
 import sys
-from typing import Any
+from types import TracebackType
+from typing import Any, Iterator, List, Optional, Tuple, Type
 
 import cv2
 import numpy as np
 
 from ..cli import ToolError
+from ..core.estimation import to_estimation_grey
 
 VIDEO_CODECS = {'.mkv': 'FFV1', '.avi': 'FFV1', '.mp4': 'mp4v', '.mov': 'mp4v'}
 
@@ -60,6 +69,82 @@ def to_bgr8(image: np.ndarray) -> np.ndarray:
     if image.ndim == 2 or image.shape[2] == 1:
         return cv2.cvtColor(image.reshape(image.shape[:2]), cv2.COLOR_GRAY2BGR)
     return cv2.cvtColor(image, cv2.COLOR_BGRA2BGR) if image.shape[2] == 4 else image
+
+
+def to_grey8(image: np.ndarray) -> np.ndarray:
+    """
+    Return the 8-bit grey image of any image the core accepts, as the metrics read it.
+
+    :param image: grey (8 or 16 bits, whose high byte is kept), BGR or BGRA
+    :return: HxW uint8
+    """
+    if image.dtype == np.uint16:
+        image = (image >> 8).astype(np.uint8)
+    return to_estimation_grey(image, 1.0)
+
+
+class VideoReader:
+    """A video file opened for reading: its frame rate and stated length, then its frames."""
+
+    def __init__(self, path: Path) -> None:
+        """
+        Open the file.
+
+        :param path: any file OpenCV's video reader opens
+        :raises ToolError: when OpenCV cannot open it as a video
+        """
+        self._capture = cv2.VideoCapture(str(path))
+        if not self._capture.isOpened():
+            raise ToolError(f'{path}: OpenCV cannot read this video (not a video file, or a '
+                            'codec this OpenCV lacks)')
+        self.fps: float = self._capture.get(cv2.CAP_PROP_FPS) or 30.0
+        self.frame_count: Optional[int] = int(self._capture.get(cv2.CAP_PROP_FRAME_COUNT)) \
+            or None
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        """Yield the frames not read yet, HxWx3 uint8 BGR, until the file ends."""
+        while True:
+            ok, frame = self._capture.read()
+            if not ok:
+                return
+            yield frame
+
+    def close(self) -> None:
+        """Release the file."""
+        self._capture.release()
+
+    def __enter__(self) -> 'VideoReader':
+        """Return the reader, to be closed on leaving the block."""
+        return self
+
+    def __exit__(self, kind: Optional[Type[BaseException]], error: Optional[BaseException],
+                 trace: Optional[TracebackType]) -> None:
+        """Close the reader."""
+        self.close()
+
+
+def video_frames(path: Path) -> Iterator[np.ndarray]:
+    """
+    Yield the frames of a video file one at a time (the file is opened on the first).
+
+    :param path: any file OpenCV's video reader opens
+    :return: an iterator of HxWx3 uint8 BGR frames
+    :raises ToolError: when the file cannot be opened as a video
+    """
+    with VideoReader(path) as video:
+        yield from video
+
+
+def load_video(path: Path) -> Tuple[List[np.ndarray], float]:
+    """
+    Read every frame of a video file into memory, with its frame rate.
+
+    :param path: any file OpenCV's video reader opens
+    :return: the frames and the frame rate (30 fps when the file does not say)
+    :raises ToolError: when the file cannot be opened as a video
+    """
+    with VideoReader(path) as video:
+        return list(video), video.fps
 
 
 _WARNED = set()
@@ -154,3 +239,38 @@ class FfmpegWriter:
         self._log.seek(0)
         text = self._log.read().decode(errors='replace').strip()
         return text.splitlines()[-1] if text else 'no message'
+
+
+class SideBySide:
+    """Write original | stabilized frames into one video, opened at the first frame."""
+
+    def __init__(self, path: Path, fps: float) -> None:
+        """
+        Prepare the writer.
+
+        :param path: output video
+        :param fps: frame rate
+        """
+        self._path, self._fps = path, fps
+        self._writer: Optional[cv2.VideoWriter] = None
+        self._size: Optional[tuple] = None
+
+    def write(self, original: np.ndarray, stabilized: np.ndarray) -> None:
+        """
+        Add one pair; pairs of another size than the first are scaled to it.
+
+        :param original: the input frame
+        :param stabilized: its output
+        """
+        pair = np.hstack([to_bgr8(original), to_bgr8(stabilized)])
+        if self._writer is None:
+            self._size = (pair.shape[1], pair.shape[0])
+            self._writer = open_video_writer(self._path, self._fps, self._size)
+        if (pair.shape[1], pair.shape[0]) != self._size:
+            pair = cv2.resize(pair, self._size, interpolation=cv2.INTER_AREA)
+        self._writer.write(pair)
+
+    def close(self) -> None:
+        """Finish the file."""
+        if self._writer is not None:
+            self._writer.release()

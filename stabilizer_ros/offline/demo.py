@@ -17,11 +17,11 @@ from typing import Any, Dict, List, Optional, Sequence
 import cv2
 from rosbags.rosbag2 import StoragePlugin, Writer
 
-from .run import summary_lines, write_outputs
+from .report import summary_lines, write_outputs
 from .stabilize_bag import stabilize_bag, TYPESTORE
 from ..cli import format_size, size_type
 from ..core import Motion
-from ..evaluation import metrics
+from ..evaluation.paper_metrics import jitter, rmse
 from ..evaluation.synthetic import Drop, FreezeBurst, ShakySequence
 
 TOPIC = '/camera/image_raw'
@@ -86,10 +86,10 @@ def truth_lines(sequence: ShakySequence, report: Dict[str, Any]) -> List[str]:
     truth = sequence.true_inter_frame
     stabilized_path = [sequence.true_path[f['index']].then(Motion(**f['correction']))
                        for f in frames]
-    attenuation = (metrics.jitter(stabilized_path, sequence.intended_path, kept)
-                   / metrics.jitter(sequence.true_path, sequence.intended_path, kept))
-    errors = {name: metrics.rmse([frames[i]['inter_frame'][name] for i in kept],
-                                 [getattr(truth[i], name) for i in kept])
+    attenuation = (jitter(stabilized_path, sequence.intended_path, kept)
+                   / jitter(sequence.true_path, sequence.intended_path, kept))
+    errors = {name: rmse([frames[i]['inter_frame'][name] for i in kept],
+                         [getattr(truth[i], name) for i in kept])
               for name in ('tx', 'ty', 'theta', 'scale')}
     matched = {f['index']: f['reason'] for f in frames if f['frozen']} == \
         sequence.expected_freezes

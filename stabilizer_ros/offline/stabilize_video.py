@@ -6,12 +6,12 @@ from pathlib import Path
 import sys
 from typing import Any, Dict, List, Optional, Sequence
 
-import cv2
-
-from .run import Emitted, OfflineRun, Progress, run_tool, SideBySide
+from .progress import Progress
+from .run import Emitted, OfflineRun, run_tool
 from ..bridge.settings import Settings
 from ..cli import check_paths, input_problem, output_problem, ToolError
-from ..evaluation.video_io import open_video_writer, to_bgr8, VIDEO_CODECS
+from ..evaluation.video_io import (open_video_writer, SideBySide, to_bgr8, VIDEO_CODECS,
+                                   VideoReader)
 
 
 def stabilize_video(source: Path, destination: Path, settings: Optional[Settings] = None,
@@ -40,20 +40,14 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
     if destination.suffix.lower() not in VIDEO_CODECS:
         raise ToolError(f'{destination}: unknown video extension; use one of '
                         f'{", ".join(sorted(VIDEO_CODECS))}')
-    capture = cv2.VideoCapture(str(source))
-    if not capture.isOpened():
-        raise ToolError(f'{source}: OpenCV cannot read this video (not a video file, or '
-                        'a codec this OpenCV lacks)')
-    fps = capture.get(cv2.CAP_PROP_FPS) or 30.0
-    total = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) or None
+    video = VideoReader(source)
+    fps = video.fps
     run = OfflineRun((settings or Settings()).core, keep_originals=side_by_side)
     output = _Output(destination, fps, side_by_side, run)
-    progress, rejected, index, interrupted = Progress(total, progress_stream), Counter(), 0, False
+    progress, rejected, index, interrupted = (Progress(video.frame_count, progress_stream),
+                                              Counter(), 0, False)
     try:
-        while True:
-            ok, frame = capture.read()
-            if not ok:
-                break
+        for frame in video:
             try:
                 output.write(run.push(frame, index / fps))
             except ValueError as error:
@@ -68,7 +62,7 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
         output.write(run.flush())
         output.close()
         progress.close()
-        capture.release()
+        video.close()
     if not run.per_frame:
         raise ToolError(f'{source}: no frame could be read')
     return run.report(rejected, interrupted)

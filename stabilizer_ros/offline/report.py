@@ -1,0 +1,51 @@
+"""The report of an offline run: its summary table and the files it is written to."""
+
+from pathlib import Path
+from typing import Any, Dict, List, Optional
+
+from .plots import write_plot
+from ..cli import json_text
+from ..evaluation.jolts import JOLT_EXCESS
+
+
+def summary_lines(report: Dict[str, Any]) -> List[str]:
+    """
+    Format the summary table printed at the end of a run.
+
+    :param report: output of :meth:`OfflineRun.report`
+    :return: the table's lines
+    """
+    def show(value: Optional[float], unit: str = '') -> str:
+        return 'n/a' if value is None else f'{value:.2f}{unit}'
+
+    reasons = ', '.join(f'{k} {v}' for k, v in sorted(report['frozen_by_reason'].items()))
+    rejected = ', '.join(f'{k} {v}' for k, v in sorted(report['rejected'].items()))
+    return [
+        f'frames stabilized      {report["frames"]}' +
+        (' (interrupted)' if report['interrupted'] else ''),
+        f'frozen frames          {len(report["frozen"])}' + (f' ({reasons})' if reasons else ''),
+        f'rejected input         {sum(report["rejected"].values())}' +
+        (f' ({rejected})' if rejected else ''),
+        f'ITF before / after     {show(report["itf_before"], " dB")} / '
+        f'{show(report["itf_after"], " dB")}',
+        f'jitter attenuation     {show(report["jitter_attenuation"])} (stabilized / measured '
+        'path, both against the intention)',
+        f'jolts                  {report["jolts"]} (output frame steps over the input\'s by '
+        f'more than {JOLT_EXCESS:g} px)',
+        f'processing             {show(report["fps"])} frames/s (core, median)',
+    ]
+
+
+def write_outputs(report: Dict[str, Any], report_path: Optional[Path],
+                  plot_path: Optional[Path]) -> None:
+    """
+    Write the JSON report and the plot when asked for.
+
+    :param report: the run's report
+    :param report_path: JSON destination or None
+    :param plot_path: PNG destination or None
+    """
+    if report_path is not None:
+        report_path.write_text(json_text(report, indent=1))
+    if plot_path is not None:
+        write_plot(report, plot_path)
