@@ -45,7 +45,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rostools import image_message, private_domain_id, RosHarness, set_stamp, wait_until
 from sensor_msgs.msg import CompressedImage, Image
-from stabilizer_ros.bench.soak import NodeProcess
+from stabilizer_ros.bench.processes import NodeProcess
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.core import Motion, Stabilizer
 from stabilizer_ros.core.estimation import STATUS_FIRST_FRAME

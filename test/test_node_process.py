@@ -11,7 +11,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
 from rostools import image_message, private_domain_id, RosHarness, wait_until
 from sensor_msgs.msg import Image
-from stabilizer_ros.bench.node_benchmark import node_command
+from stabilizer_ros.bench.processes import node_command
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.evaluation.synthetic import ShakySequence
 

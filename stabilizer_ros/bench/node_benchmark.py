@@ -9,7 +9,6 @@ default middleware settings and once with the shipped large shared-memory profil
 """
 
 import argparse
-import array
 import json
 import os
 from pathlib import Path
@@ -21,89 +20,20 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from .processes import (add_role_arguments, CameraPublisher, fastdds_profile, node_command,
+                        NODE_WINDOW_AFTER, paced)
 from ..cli import format_size, parse_size, sizes_type
-
-DISTINCT_FRAMES = 40
-
-
-def _profile_path() -> Optional[Path]:
-    """Find the shipped Fast DDS profile in the source tree or the installed share folder."""
-    candidates = [Path(__file__).resolve().parents[1] / 'config' / 'fastdds_large_shm.xml']
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        candidates.append(Path(get_package_share_directory('stabilizer_ros')) / 'config'
-                          / 'fastdds_large_shm.xml')
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    return next((path for path in candidates if path.exists()), None)
-
-
-def node_command(namespace: str, *extra: str) -> List[str]:
-    """
-    Return the command line of a ``stabilizer_node`` in ``namespace``.
-
-    The installed executable is used when it sits beside this Python, the module otherwise.
-
-    :param namespace: the node's namespace (``-r __ns:=...``)
-    :param extra: further ``--ros-args`` arguments (``-p``, ``-r``, ``--params-file``)
-    :return: the command
-    """
-    script = Path(sys.executable).parent / 'stabilizer_node'
-    program = [str(script)] if script.exists() else [sys.executable, '-m',
-                                                     'stabilizer_ros.ros.node']
-    return program + ['--ros-args', '-r', f'__ns:={namespace}', *extra]
-
-
-def camera_payloads(width: int, height: int) -> List[array.array]:
-    """
-    Render the camera processes' frames once, as ready ``Image.data`` buffers.
-
-    :param width: frame width
-    :param height: frame height
-    :return: ``DISTINCT_FRAMES`` bgr8 buffers of a generated sequence, played in a loop
-    """
-    from ..evaluation.synthetic import ShakySequence
-
-    sequence = ShakySequence(width, height, DISTINCT_FRAMES, seed=3)
-    payloads = []
-    for index in range(DISTINCT_FRAMES):
-        buffer = array.array('B')
-        buffer.frombytes(sequence.frame(index).tobytes())
-        payloads.append(buffer)
-    return payloads
 
 
 def _camera(args: argparse.Namespace) -> None:
-    import rclpy
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from sensor_msgs.msg import Image
-
-    width, height = parse_size(args.size)
-    payloads = camera_payloads(width, height)
-    rclpy.init()
-    node = rclpy.create_node('camera', namespace=args.namespace)
-    publisher = node.create_publisher(
-        Image, 'image_raw', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-    deadline = time.monotonic() + 30.0
-    while publisher.get_subscription_count() < 1 and time.monotonic() < deadline:
-        time.sleep(0.05)
-    time.sleep(1.0)
+    camera = CameraPublisher(args.namespace, ['image_raw'], *parse_size(args.size), wait=30.0,
+                             settle=1.0)
     published = []
-    start = time.monotonic()
-    for index in range(args.frames):
-        target = start + index / args.fps
-        time.sleep(max(0.0, target - time.monotonic()))
-        msg = Image(height=height, width=width, encoding='bgr8', step=width * 3)
-        msg.header.frame_id = 'camera'
-        nanoseconds = round(index / args.fps * 1e9) + 1_000_000_000
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(nanoseconds, 1_000_000_000)
-        msg.data = payloads[index % DISTINCT_FRAMES]
-        publisher.publish(msg)
+    for index in paced(args.frames, args.fps):
+        camera.publish(index, round(index / args.fps * 1e9) + 1_000_000_000)
         published.append(time.time())
-    publisher.wait_for_all_acked(rclpy.duration.Duration(seconds=5.0))
+    camera.close()
     Path(args.output).write_text(json.dumps(published))
-    node.destroy_node()
-    rclpy.shutdown()
 
 
 def _sink(args: argparse.Namespace) -> None:
@@ -145,7 +75,7 @@ def run_case(size: str, fps: float, frames: int, profile: Optional[Path]) -> Dic
     :param profile: Fast DDS XML profile for all three processes, or None for the defaults
     :return: frames sent and received, sustained output rate, latency median and p95 (ms)
     """
-    window = 11
+    window = NODE_WINDOW_AFTER
     env = dict(os.environ, ROS_DOMAIN_ID=str(60 + os.getpid() % 30))
     if profile is not None:
         env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
@@ -191,11 +121,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='comma-separated WIDTHxHEIGHT list')
     parser.add_argument('--fps', type=float, default=60.0)
     parser.add_argument('--seconds', type=float, default=10.0, help='camera run per case')
-    parser.add_argument('--role', choices=('camera', 'sink'), help=argparse.SUPPRESS)
+    add_role_arguments(parser, ('camera', 'sink'))
     parser.add_argument('--size', help=argparse.SUPPRESS)
     parser.add_argument('--frames', type=int, help=argparse.SUPPRESS)
-    parser.add_argument('--namespace', help=argparse.SUPPRESS)
-    parser.add_argument('--output', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.role == 'camera':
         _camera(args)
@@ -206,12 +134,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if not (args.fps > 0 and args.seconds > 0):
         parser.error('--fps and --seconds must be positive')
     frames = int(args.seconds * args.fps)
-    if frames <= 11:
-        parser.error('--seconds x --fps must exceed 11 frames, the window the latency skips')
+    if frames <= NODE_WINDOW_AFTER:
+        parser.error(f'--seconds x --fps must exceed {NODE_WINDOW_AFTER} frames, the window the '
+                     'latency skips')
     rows: List[str] = [f'{"size":>9} {"profile":>9} {"sent":>5} {"recv":>5} {"lost":>5} '
                        f'{"cam fps":>8} {"out fps":>8} {"lat med ms":>10} {"lat p95 ms":>10}']
     for size in map(format_size, args.sizes):
-        for name, profile in (('default', None), ('large_shm', _profile_path())):
+        for name, profile in (('default', None), ('large_shm', fastdds_profile())):
             result = run_case(size, args.fps, frames, profile)
             rows.append(f'{size:>9} {name:>9} {result["sent"]:>5} {result["received"]:>5} '
                         f'{result["lost"]:>5} {result["camera_fps"]:>8.1f} '
