@@ -30,11 +30,8 @@ from ..cli import ToolError
 from ..core import Stabilizer, StabilizerConfig
 
 SMOOTHING = 11  # frames each side, as the paper's window
-
 FFMPEG_REPEATS = 3  # a short clip's pass less its decode is small: take a median
-
 VIDSTAB_PY_WINDOW = 2 * SMOOTHING + 1
-
 VIDSTAB_VENV_HINT = ('python3 -m venv .venv-vidstab && .venv-vidstab/bin/pip install vidstab '
                      "'numpy<2' 'opencv-python-headless<4.11'")
 
