@@ -22,13 +22,15 @@ from rosbags.convert import convert, ConverterError
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
-from .run import OfflineRun, Progress, run_tool, SideBySide
+from .progress import Progress
+from .run import OfflineRun, run_tool
 from ..bridge.conversions import BadImage, RejectReason
 from ..bridge.messages import frame_messages, MessageClasses, MOTION_TOPICS
 from ..bridge.settings import NODE_NAME, Settings
 from ..bridge.stream import ImageStream, StreamFrame
 from ..cli import (BAG_METADATA, bag_problem, check_paths, first_line, int_type,
                    output_problem, ToolError)
+from ..evaluation.video_io import SideBySide
 
 IMAGE_TYPES = ('sensor_msgs/msg/Image', 'sensor_msgs/msg/CompressedImage')
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
