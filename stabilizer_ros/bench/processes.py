@@ -53,7 +53,7 @@ def node_command(namespace: str, *extra: str) -> List[str]:
     """
     script = Path(sys.executable).parent / 'stabilizer_node'
     program = [str(script)] if script.exists() else [sys.executable, '-m',
-                                                     'stabilizer_ros.ros.node']
+                                                     'stabilizer_ros.ros.stabilizer_node']
     return program + ['--ros-args', '-r', f'__ns:={namespace}', *extra]
 
 

@@ -34,6 +34,9 @@ from ..cli import json_text, size_type, ToolError
 OURS, PAPER, VIDSTAB_FFMPEG, DESHAKE, VIDSTAB_PY = (
     'stabilizer_ros', 'stabilizer_ros (paper)', 'ffmpeg vid.stab', 'ffmpeg deshake',
     'vidstab (python)')
+# The paper's mode fills borders with black instead of zooming: its cropping ratio is the
+# fitted scale (1 = none), and the black area it shows is not counted in it.
+PAPER_CROPPING = 'black borders: crop is the fitted scale; the black area is not counted'
 DELAYS = (0, 1, 3, 6)  # intention.window_after of the delay sweep, beside the default 11
 DELAY_TOOLS = tuple(f'{OURS}, delay {delay}' for delay in DELAYS)
 TOOLS = (OURS,) + DELAY_TOOLS + (PAPER, VIDSTAB_FFMPEG, DESHAKE, VIDSTAB_PY)
@@ -157,6 +160,8 @@ class Comparison:
                 continue
             if len(outputs) != len(clip.frames) and not result.note:
                 result.note = f'{len(outputs)} frames out of {len(clip.frames)}'
+            if tool == PAPER:
+                result.note = '; '.join(filter(None, [result.note, PAPER_CROPPING]))
             score(clip, result, outputs, self.region, steps)
             entry['tools'][tool] = {'frames': result.frames, 'seconds': result.seconds,
                                     'cpu_seconds': result.cpu_seconds, 'fps': result.fps,

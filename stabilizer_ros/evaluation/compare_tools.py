@@ -35,6 +35,12 @@ VIDSTAB_PY_WINDOW = 2 * SMOOTHING + 1
 VIDSTAB_VENV_HINT = ('python3 -m venv .venv-vidstab && .venv-vidstab/bin/pip install vidstab '
                      "'numpy<2' 'opencv-python-headless<4.11'")
 
+# A tool's time below this share of the decode-only time it is measured against, or below
+# RESOLVED_SECONDS, is within the scatter of two runs: reported as below resolution.
+RESOLVED_SHARE = 0.1
+RESOLVED_SECONDS = 0.01
+BELOW_RESOLUTION = 'time below resolution: fps and ms/frame not measurable on this clip'
+
 
 @dataclass
 class Clip:
@@ -200,6 +206,23 @@ class Ffmpeg:
         return list(data.reshape(count, height, width, 3))
 
 
+def resolved_seconds(total: float, subtracted: float) -> float:
+    """
+    Return a tool's own time, ``total - subtracted``, or NaN when it is below resolution.
+
+    ``subtracted`` is a decode-only (and for vidstab encode-only) run: two runs of it scatter by
+    about a tenth of it, so a remainder smaller than that (or than 10 ms) is not a measurement
+    and would print as an absurd frame rate.
+
+    :param total: seconds of the tool's run
+    :param subtracted: seconds of the decode-only run
+    :return: the remainder in seconds, or NaN
+    """
+    remainder = total - subtracted
+    return remainder if remainder >= max(RESOLVED_SECONDS, RESOLVED_SHARE * subtracted) \
+        else math.nan
+
+
 def run_ffmpeg(ffmpeg: Ffmpeg, clip: Clip, passes: Sequence[str],
                decode: Tuple[float, float]) -> Tuple[Result, List[np.ndarray]]:
     """
@@ -214,9 +237,11 @@ def run_ffmpeg(ffmpeg: Ffmpeg, clip: Clip, passes: Sequence[str],
     seconds = cpu = 0.0
     for graph in passes:
         wall, used = ffmpeg.timed(clip, graph)
-        seconds += max(wall - decode[0], 1e-6)
+        seconds += resolved_seconds(wall, decode[0])
         cpu += max(used - decode[1], 0.0)
     outputs = ffmpeg.frames(clip, passes[-1])
+    if math.isnan(seconds):
+        return Result(len(outputs), math.nan, math.nan, note=BELOW_RESOLUTION), outputs
     return Result(len(outputs), seconds, cpu), outputs
 
 
@@ -261,11 +286,13 @@ def run_vidstab_python(python: str, clip: Clip, folder: Path) -> Tuple[Result, L
     if run.returncode != 0:
         raise ToolError(f'vidstab failed on {clip.name}: {run.stderr.strip()[-500:]}')
     timing = json.loads(run.stdout.strip().splitlines()[-1])
-    seconds = timing['seconds'] - timing['decode_seconds'] - timing['encode_seconds']
+    seconds = resolved_seconds(timing['seconds'],
+                               timing['decode_seconds'] + timing['encode_seconds'])
     share = seconds / (timing['seconds'] + timing['decode_seconds'] + timing['encode_seconds'])
     outputs, _ = load_video(output)
     output.unlink()
-    note = '' if len(outputs) == len(clip.frames) else \
-        f'{len(clip.frames) - len(outputs)} frame(s) fewer out than in'
-    return Result(len(outputs), max(seconds, 1e-6), (_children_cpu() - cpu) * share,
-                  note=note), outputs
+    notes = [BELOW_RESOLUTION] if math.isnan(seconds) else []
+    if len(outputs) != len(clip.frames):
+        notes.append(f'{len(clip.frames) - len(outputs)} frame(s) fewer out than in')
+    return Result(len(outputs), seconds, (_children_cpu() - cpu) * share,
+                  note='; '.join(notes)), outputs

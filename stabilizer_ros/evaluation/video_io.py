@@ -241,8 +241,17 @@ class FfmpegWriter:
         return text.splitlines()[-1] if text else 'no message'
 
 
+def _label(image: np.ndarray, text: str, left: int) -> None:
+    """Write ``text`` in the top-left corner of a half, white on a dark outline."""
+    scale = max(0.4, image.shape[0] / 600)
+    origin = (left + int(8 * scale), int(24 * scale))
+    for colour, thickness in (((0, 0, 0), 3), ((255, 255, 255), 1)):
+        cv2.putText(image, text, origin, cv2.FONT_HERSHEY_SIMPLEX, scale, colour,
+                    max(1, int(thickness * scale)), cv2.LINE_AA)
+
+
 class SideBySide:
-    """Write original | stabilized frames into one video, opened at the first frame."""
+    """Write original | stabilized frames into one video, labelled, opened at the first frame."""
 
     def __init__(self, path: Path, fps: float) -> None:
         """
@@ -263,6 +272,9 @@ class SideBySide:
         :param stabilized: its output
         """
         pair = np.hstack([to_bgr8(original), to_bgr8(stabilized)])
+        half = original.shape[1]
+        for text, left in (('original', 0), ('stabilized', half)):
+            _label(pair, text, left)
         if self._writer is None:
             self._size = (pair.shape[1], pair.shape[0])
             self._writer = open_video_writer(self._path, self._fps, self._size)

@@ -6,13 +6,32 @@ from typing import Any, Dict, List, Tuple
 from ..core import Motion
 from ..evaluation.paper_metrics import PARAMETERS
 
+_UNITS = {'scale': '', 'theta': ' (rad)', 'tx': ' (px)', 'ty': ' (px)'}
+
 
 def write_plot(report: Dict[str, Any], path: Path) -> None:
     """
-    Plot each parameter's measured path against the motion intention, frozen frames marked.
+    Write the trajectory plot of a report as a PNG (see :func:`trajectory_figure`).
 
     :param report: output of :meth:`OfflineRun.report`
     :param path: the PNG to write
+    """
+    from matplotlib import pyplot
+
+    figure = trajectory_figure(report)
+    figure.savefig(path, dpi=90)
+    pyplot.close(figure)
+
+
+def trajectory_figure(report: Dict[str, Any]) -> Any:
+    """
+    Plot, per parameter, the measured path against the intention, and the applied correction.
+
+    Frozen frames are marked on the path (and named in the legend only when there are some);
+    the title names the clip (the report's ``source``).
+
+    :param report: output of :meth:`OfflineRun.report`
+    :return: the matplotlib figure (close it with ``pyplot.close``)
     """
     import matplotlib
     matplotlib.use('Agg')
@@ -21,23 +40,32 @@ def write_plot(report: Dict[str, Any], path: Path) -> None:
     frames = report['per_frame']
     index = [r['index'] for r in frames]
     measured, intended = _from_first_reference(frames)
-    figure, axes = pyplot.subplots(4, 1, figsize=(10, 9), sharex=True)
-    units = {'scale': '', 'theta': ' (rad)', 'tx': ' (px)', 'ty': ' (px)'}
+    figure, axes = pyplot.subplots(4, 2, figsize=(13, 9), sharex=True,
+                                   gridspec_kw={'width_ratios': [3, 2]})
     frozen = [position for position, r in enumerate(frames) if r['frozen']]
-    for axis, name in zip(axes, PARAMETERS):
-        axis.plot(index, [getattr(m, name) for m in measured], label='measured path', lw=1)
-        axis.plot(index, [getattr(m, name) for m in intended], label='motion intention',
-                  lw=1.5)
-        axis.scatter([index[p] for p in frozen], [getattr(measured[p], name) for p in frozen],
-                     color='red', s=12, zorder=3, label='frozen frame')
-        axis.set_ylabel(name + units[name])
-        axis.grid(alpha=0.3)
-    axes[0].legend(loc='best', fontsize=8)
-    axes[-1].set_xlabel('frame')
-    figure.suptitle('Cumulative motion: measured path and motion intention')
+    for (path_axis, correction_axis), name in zip(axes, PARAMETERS):
+        path_axis.plot(index, [getattr(m, name) for m in measured], label='measured path', lw=1)
+        path_axis.plot(index, [getattr(m, name) for m in intended], label='motion intention',
+                       lw=1.5)
+        if frozen:
+            path_axis.scatter([index[p] for p in frozen],
+                              [getattr(measured[p], name) for p in frozen],
+                              color='red', s=12, zorder=3, label='frozen frame')
+        correction_axis.plot(index, [r['correction'][name] for r in frames], color='green',
+                             lw=1, label='applied correction')
+        path_axis.set_ylabel(name + _UNITS[name])
+        for axis in (path_axis, correction_axis):
+            axis.grid(alpha=0.3)
+    axes[0][0].legend(loc='best', fontsize=8)
+    axes[0][1].legend(loc='best', fontsize=8)
+    axes[0][0].set_title('cumulative motion')
+    axes[0][1].set_title('correction applied to each frame (stabilized from raw)')
+    for axis in axes[-1]:
+        axis.set_xlabel('frame')
+    figure.suptitle(f'{report.get("source", "stabilized clip")}: {len(frames)} frames, '
+                    f'{len(frozen)} frozen')
     figure.tight_layout()
-    figure.savefig(path, dpi=90)
-    pyplot.close(figure)
+    return figure
 
 
 def _from_first_reference(frames: List[Dict[str, Any]]) -> Tuple[List[Motion], List[Motion]]:

@@ -28,8 +28,8 @@ def summary_lines(report: Dict[str, Any]) -> List[str]:
         (f' ({rejected})' if rejected else ''),
         f'ITF before / after     {show(report["itf_before"], " dB")} / '
         f'{show(report["itf_after"], " dB")}',
-        f'jitter attenuation     {show(report["jitter_attenuation"])} (stabilized / measured '
-        'path, both against the intention)',
+        f'residual jitter        {show(report["residual_jitter"])} (of the measured path\'s, '
+        'around the intention: what the crop let through)',
         f'jolts                  {report["jolts"]} (output frame steps over the input\'s by '
         f'more than {JOLT_EXCESS:g} px)',
         f'processing             {show(report["fps"])} frames/s (core, median)',

@@ -90,7 +90,7 @@ class OfflineRun:
             'frames': len(self.per_frame),
             'itf_before': _number(self.itf_before.value),
             'itf_after': _number(self.itf_after.value),
-            'jitter_attenuation': _number(self._jitter_attenuation()),
+            'residual_jitter': _number(self._residual_jitter()),
             'jolts': jolt_count(self.steps_before.steps, self.steps_after.steps),
             'fps': _number(1.0 / median if median > 0 else math.nan),
             'frozen': frozen,
@@ -101,7 +101,7 @@ class OfflineRun:
             'per_frame': self.per_frame,
         }
 
-    def _jitter_attenuation(self) -> float:
+    def _residual_jitter(self) -> float:
         """
         Jitter of the stabilized path over that of the measured one, both against the intention.
 

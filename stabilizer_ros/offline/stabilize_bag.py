@@ -239,7 +239,8 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
                 if side is not None:
                     side.close()
     report = job.run.report(job.rejected, job.stop_requested)
-    report.update(topic=chosen, output_topics=output_topics(chosen))
+    report.update(source=f'{source} {chosen}', topic=chosen,
+                  output_topics=output_topics(chosen))
     return report
 
 

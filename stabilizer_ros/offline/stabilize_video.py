@@ -76,7 +76,7 @@ def stabilize_video(source: Path, destination: Path, settings: Optional[Settings
     if audio.startswith('dropped'):
         print(f'warning: {destination}: audio track {audio}', file=sys.stderr)
     report = run.report(rejected, interrupted)
-    report['audio'] = audio
+    report.update(source=str(source), audio=audio)
     return report
 
 

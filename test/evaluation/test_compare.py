@@ -98,3 +98,12 @@ def test_bad_arguments_are_refused(tmp_path, capsys):
     text.write_text('not a video')
     assert compare.main(['--no-generated', str(text), '--out', str(tmp_path)]) == 1
     assert 'no video frame could be read' in capsys.readouterr().err
+
+
+def test_a_time_within_the_decode_scatter_is_below_resolution():
+    """A remainder under a tenth of the decode-only time (or 10 ms) is NaN, not a rate."""
+    from stabilizer_ros.evaluation.compare_tools import resolved_seconds
+    assert resolved_seconds(1.05, 1.0) != resolved_seconds(1.05, 1.0)
+    assert resolved_seconds(0.105, 0.1) != resolved_seconds(0.105, 0.1)
+    assert resolved_seconds(0.015, 0.0) == pytest.approx(0.015)
+    assert resolved_seconds(1.5, 1.0) == pytest.approx(0.5)

@@ -4,6 +4,7 @@ import io
 import shutil
 
 import cv2
+import numpy as np
 import pytest
 from stabilizer_ros.cli import ToolError
 from stabilizer_ros.evaluation.synthetic import ShakySequence
@@ -84,3 +85,33 @@ def test_audio_track_is_kept(tmp_path, clip, suffix):
     silent = video_tool.stabilize_video(clip, tmp_path / 'silent.mkv',
                                         progress_stream=io.StringIO())
     assert silent['audio'] == 'none' and audio_codecs(tmp_path / 'silent.mkv') == []
+
+
+def test_side_by_side_halves_are_labelled(clip, tmp_path):
+    """Each half carries its label in its top-left corner; the rest is the frames, untouched."""
+    pair = tmp_path / 'pair.mkv'
+    video_tool.stabilize_video(clip, pair, side_by_side=True, progress_stream=io.StringIO())
+    source, output = cv2.VideoCapture(str(clip)), cv2.VideoCapture(str(pair))
+    original, written = source.read()[1], output.read()[1]
+    left = written[:, :320]
+    changed = np.argwhere(np.any(left != original, axis=2))
+    assert changed.size, 'no label on the original half'
+    assert changed[:, 0].max() < 40 and changed[:, 1].max() < 160, 'label outside its corner'
+    assert (written[:40, 320:480] == 255).all(axis=2).any(), 'no white label text on the right'
+
+
+def test_plot_names_the_clip_and_shows_the_correction(clip, tmp_path):
+    """The plot's title names the clip; a clean run has no frozen-frame legend entry."""
+    from matplotlib import pyplot
+    from stabilizer_ros.offline.plots import trajectory_figure
+    report = video_tool.stabilize_video(clip, tmp_path / 'out.mkv', progress_stream=io.StringIO())
+    assert report['frozen'] == []
+    figure = trajectory_figure(report)
+    try:
+        legends = [text.get_text() for axis in figure.axes if axis.get_legend()
+                   for text in axis.get_legend().get_texts()]
+        assert str(clip) in figure.get_suptitle()
+        assert 'applied correction' in legends and 'motion intention' in legends
+        assert 'frozen frame' not in legends
+    finally:
+        pyplot.close(figure)

@@ -28,6 +28,13 @@ def harness():
     ros.close()
 
 
+def start_node(harness: RosHarness, *extra: str) -> subprocess.Popen:
+    """Start a stabilizer_node process on the harness's domain, its output in a text pipe."""
+    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
+    return subprocess.Popen(node_command(harness.namespace, *extra), env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
 def call(harness: RosHarness, client, request):
     """Call a service and wait for its answer."""
     assert client.wait_for_service(timeout_sec=20.0), 'the node offers no parameter service'
@@ -39,16 +46,11 @@ def call(harness: RosHarness, client, request):
 @pytest.mark.slow
 def test_process_serves_parameters_and_flushes_on_sigint(harness, tmp_path):
     """Frames flow between processes, parameters change over the service, SIGINT flushes."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
     typos = tmp_path / 'typos.yaml'
     typos.write_text('/**:\n  ros__parameters:\n    freeze:\n      max_scal: 1.1\n')
-    process = subprocess.Popen(node_command(harness.namespace, '--params-file',
-                                            str(ROOT / 'config' / 'stabilizer.yaml'),
-                                            '--params-file', str(typos),
-                                            '-p', 'flush_timeout:=30.0',
-                                            '-p', 'intention.window_afer:=3'),
-                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               text=True)
+    process = start_node(harness, '--params-file', str(ROOT / 'config' / 'stabilizer.yaml'),
+                         '--params-file', str(typos), '-p', 'flush_timeout:=30.0',
+                         '-p', 'intention.window_afer:=3')
     try:
         images = harness.record(Image, 'image_stabilized')
         freezes = harness.record(DiagnosticArray, 'stabilizer/freeze')
@@ -125,9 +127,7 @@ def test_decompression_bombs_leave_memory_bounded(harness, bomb, limit):
     extra = ['-p', 'input_compressed:=true', '-p', 'flush_timeout:=30.0']
     if limit is not None:
         extra += ['-p', f'max_image_pixels:={limit}']
-    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
-    process = subprocess.Popen(node_command(harness.namespace, *extra), env=env,
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    process = start_node(harness, *extra)
     try:
         images = harness.record(Image, 'image_stabilized')
         diagnostics = harness.record(DiagnosticArray, '/diagnostics')
