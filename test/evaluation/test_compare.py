@@ -7,6 +7,7 @@ import shutil
 import numpy as np
 import pytest
 from stabilizer_ros.evaluation import compare, compare_scoring, compare_tools
+from stabilizer_ros.evaluation.compare_tools import BELOW_RESOLUTION
 
 HAVE_FFMPEG = shutil.which('ffmpeg') is not None
 SMALL = ['--frames', '40', '--generated-size', '320x240']
@@ -35,7 +36,11 @@ def test_every_tool_on_the_generated_clip(tmp_path, capsys):
     for name in (compare.OURS, compare.PAPER, compare.VIDSTAB_FFMPEG, compare.DESHAKE):
         values = tools[name]
         assert values['frames'] == 40, name
-        assert values['fps'] > 0 and values['cpu_seconds'] >= 0, name
+        if values['fps'] is None:  # a 40-frame clip can be too short to time an ffmpeg filter
+            assert name in (compare.VIDSTAB_FFMPEG, compare.DESHAKE), name
+            assert BELOW_RESOLUTION in values['note'] and values['seconds'] is None, name
+        else:
+            assert values['fps'] > 0 and values['cpu_seconds'] >= 0, name
         for key in METRIC_KEYS + ('jitter_attenuation',):
             assert values[key] is not None and math.isfinite(values[key]), (name, key)
         assert 0 < values['cropping_ratio'] <= 1 and 0 < values['distortion'] <= 1
