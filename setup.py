@@ -25,13 +25,13 @@ setup(
         ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
     ],
     install_requires=['setuptools'],
-    extras_require={'standalone': STANDALONE},
+    # colcon test runs pytest when the 'test' extra names it (what ros2 pkg create writes).
+    extras_require={'standalone': STANDALONE, 'test': ['pytest']},
     zip_safe=True,
     maintainer='stabilizer_ros maintainers',
     maintainer_email='maintainers@stabilizer-ros.invalid',
     description='Real-time video stabilization for multirotor cameras (ROS 2)',
     license='Apache-2.0',
-    tests_require=['pytest'],
     entry_points={
         'console_scripts': [
             'stabilizer_demo = stabilizer_ros.offline.demo:main',
