@@ -23,22 +23,45 @@ from ..core import StabilizerConfig
 DISTINCT_FRAMES = 40
 # The frames a node with its default parameters holds back: its output delay.
 NODE_WINDOW_AFTER = StabilizerConfig().intention.window_after
+PACKAGE = 'stabilizer_ros'
+
+
+def package_file(*parts: str) -> Path:
+    """
+    Find one of the package's share files (``config/``, ``launch/``) beside the running code.
+
+    The source tree is looked at when the package runs from one (a checkout, ``pip install
+    -e``), then the share directory of an ament install (colcon, a ROS distribution), then
+    ``share/`` of this Python's prefix (``pip install`` without ``-e``).
+
+    :param parts: the path inside the share directory, e.g. ``('config', 'stabilizer.yaml')``
+    :return: the existing file
+    :raises FileNotFoundError: when none of the places has it
+    """
+    candidates = [Path(__file__).resolve().parents[2].joinpath(*parts)]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(Path(get_package_share_directory(PACKAGE)).joinpath(*parts))
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    candidates.append(Path(sys.prefix, 'share', PACKAGE).joinpath(*parts))
+    found = next((path for path in candidates if path.exists()), None)
+    if found is None:
+        raise FileNotFoundError(f'{PACKAGE} has no {"/".join(parts)}; looked at '
+                                + ', '.join(map(str, candidates)))
+    return found
 
 
 def fastdds_profile() -> Optional[Path]:
     """
-    Find the shipped large shared-memory Fast DDS profile, in the source tree or the share folder.
+    Find the shipped large shared-memory Fast DDS profile (see :func:`package_file`).
 
-    :return: ``config/fastdds_large_shm.xml``, or None when neither has it
+    :return: ``config/fastdds_large_shm.xml``, or None when the package has none
     """
-    candidates = [Path(__file__).resolve().parents[2] / 'config' / 'fastdds_large_shm.xml']
     try:
-        from ament_index_python.packages import get_package_share_directory
-        candidates.append(Path(get_package_share_directory('stabilizer_ros')) / 'config'
-                          / 'fastdds_large_shm.xml')
-    except (ImportError, LookupError, OSError, ValueError):
-        pass
-    return next((path for path in candidates if path.exists()), None)
+        return package_file('config', 'fastdds_large_shm.xml')
+    except FileNotFoundError:
+        return None
 
 
 def node_command(namespace: str, *extra: str) -> List[str]:

@@ -1,6 +1,5 @@
 """The stabilizer node in this process, over real rclpy and Fast DDS."""
 
-from pathlib import Path
 from typing import Dict, List
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -11,6 +10,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
 from rostools import image_message, RosHarness, wait_until
 from sensor_msgs.msg import Image
+from stabilizer_ros.bench.processes import package_file
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.bridge.settings import all_specs, load_params_file, Settings
 from stabilizer_ros.core import Motion, Stabilizer, StabilizerConfig
@@ -259,7 +259,7 @@ def test_resolution_change_and_backwards_stamp_lose_nothing(harness, sequence):
 
 def test_params_file_holds_every_parameter_with_its_default(harness):
     """config/stabilizer.yaml lists exactly the declared parameters, at their defaults."""
-    path = Path(__file__).resolve().parents[2] / 'config' / 'stabilizer.yaml'
+    path = package_file('config', 'stabilizer.yaml')
     tree = yaml.safe_load(path.read_text())['stabilizer']['ros__parameters']
 
     def flatten(prefix: str, values: dict) -> Dict[str, object]:

@@ -12,12 +12,11 @@ from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
 from rostools import image_message, private_domain_id, RosHarness, wait_until
 from sensor_msgs.msg import CompressedImage, Image
-from stabilizer_ros.bench.processes import node_command
+from stabilizer_ros.bench.processes import node_command, package_file
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.evaluation.synthetic import png_bomb, ShakySequence
 
 pytestmark = pytest.mark.ros
-ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture
@@ -48,7 +47,8 @@ def test_process_serves_parameters_and_flushes_on_sigint(harness, tmp_path):
     """Frames flow between processes, parameters change over the service, SIGINT flushes."""
     typos = tmp_path / 'typos.yaml'
     typos.write_text('/**:\n  ros__parameters:\n    freeze:\n      max_scal: 1.1\n')
-    process = start_node(harness, '--params-file', str(ROOT / 'config' / 'stabilizer.yaml'),
+    params = package_file('config', 'stabilizer.yaml')
+    process = start_node(harness, '--params-file', str(params),
                          '--params-file', str(typos), '-p', 'flush_timeout:=30.0',
                          '-p', 'intention.window_afer:=3')
     try:
