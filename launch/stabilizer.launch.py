@@ -7,6 +7,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -26,11 +27,18 @@ def generate_launch_description() -> LaunchDescription:
                               description='Stabilized image topic'),
         DeclareLaunchArgument('namespace', default_value='',
                               description='Namespace, one per camera'),
+        DeclareLaunchArgument('use_sim_time', default_value='false',
+                              description='Use the /clock topic (a bag played with --clock)'),
+        DeclareLaunchArgument('input_compressed', default_value='false',
+                              description='Subscribe <input>/compressed instead of <input>'),
     ]
+    # Given after the parameters file, so they override it.
+    switches = {name: ParameterValue(LaunchConfiguration(name), value_type=bool)
+                for name in ('use_sim_time', 'input_compressed')}
     node = Node(
         package='stabilizer_ros', executable='stabilizer_node', name='stabilizer',
         namespace=LaunchConfiguration('namespace'), output='screen',
-        parameters=[LaunchConfiguration('params_file')],
+        parameters=[LaunchConfiguration('params_file'), switches],
         remappings=[('image_raw', LaunchConfiguration('input')),
                     ('image_raw/compressed', [LaunchConfiguration('input'), '/compressed']),
                     ('image_stabilized', LaunchConfiguration('output'))])
