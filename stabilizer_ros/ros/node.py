@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy)
@@ -151,9 +152,16 @@ class StabilizerNode(Node):
         self._log = _RateLimitedLog(self.get_logger())
         self._warn_unknown_overrides()
         self._create_publishers()
+        compressed = self._settings.node.input_compressed
+        self._input_name = 'image_raw/compressed' if compressed else 'image_raw'
+        self._input_type = CompressedImage if compressed else Image
+        self._input_topic = self.resolve_topic_name(self._input_name)
         self._input = None
-        self._connect_timer = self.create_timer(0.2, self._connect_input)
-        self._diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics)
+        self._waiting_logged: Optional[float] = None
+        # Steady timers: with use_sim_time and no /clock yet, ROS-time timers would never fire.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._connect_timer = self.create_timer(0.2, self._connect_input, clock=steady)
+        self._diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
         self._worker = threading.Thread(target=self._work, name='stabilizer', daemon=True)
@@ -205,10 +213,9 @@ class StabilizerNode(Node):
         """Subscribe once a publisher is seen, with its reliability (as image_pipeline does)."""
         if self._input is not None:
             return
-        compressed = self._settings.node.input_compressed
-        topic = 'image_raw/compressed' if compressed else 'image_raw'
-        publishers = self.get_publishers_info_by_topic(self.resolve_topic_name(topic))
+        publishers = self.get_publishers_info_by_topic(self._input_topic)
         if not publishers:
+            self._log_waiting()
             return
         reliable = all(info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
                        for info in publishers)
@@ -216,12 +223,22 @@ class StabilizerNode(Node):
                          reliability=ReliabilityPolicy.RELIABLE if reliable
                          else ReliabilityPolicy.BEST_EFFORT)
         self._input = self.create_subscription(
-            CompressedImage if compressed else Image, topic, self._on_image, qos,
+            self._input_type, self._input_name, self._on_image, qos,
             qos_overriding_options=QoSOverridingOptions.with_default_policies())
         self._connect_timer.cancel()
         self.get_logger().info(
-            f'subscribed {self.resolve_topic_name(topic)} '
+            f'subscribed {self._input_topic} '
             f'({"reliable" if reliable else "best effort"}, matching its publishers)')
+
+    def _log_waiting(self) -> None:
+        """Name the topic waited for: at start-up, then every few seconds until it is published."""
+        now = time.monotonic()
+        if self._waiting_logged is not None and now - self._waiting_logged < _LOG_INTERVAL:
+            return
+        self._waiting_logged = now
+        self.get_logger().info(
+            f'waiting for a publisher on {self._input_topic} ({self._input_type.__name__}); '
+            'will subscribe matching its reliability')
 
     # -- parameters -----------------------------------------------------------------------
 
@@ -336,11 +353,14 @@ class StabilizerNode(Node):
                            sorted(stats.segment_breaks.items())})
             problems = stats.dropped + sum(stats.rejected.values())
             stats.reported = (stats.frames_in, stats.frames_out, now)
+        values['input_topic'] = self._input_topic
+        waiting = self._input is None
+        message = ('frames dropped or rejected' if problems
+                   else f'waiting for input on {self._input_topic}' if waiting else 'ok')
         status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
+            level=DiagnosticStatus.WARN if problems or waiting else DiagnosticStatus.OK,
             name=f'{self.get_name()}: stabilizer', hardware_id=self.get_fully_qualified_name(),
-            message='frames dropped or rejected' if problems else 'ok',
-            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+            message=message, values=[KeyValue(key=k, value=v) for k, v in values.items()])
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()
         self._diagnostics_pub.publish(msg)

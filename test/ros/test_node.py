@@ -1,13 +1,15 @@
 """The stabilizer node in this process, over real rclpy and Fast DDS."""
 
+import time
 from typing import Dict, List
 
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import TransformStamped
 import numpy as np
 import pytest
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import Log, SetParametersResult
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rostools import image_message, RosHarness, wait_until
 from sensor_msgs.msg import Image
 from stabilizer_ros.bench.processes import package_file
@@ -255,6 +257,52 @@ def test_resolution_change_and_backwards_stamp_lose_nothing(harness, sequence):
     assert wait_until(lambda: len(images) == len(sent))
     assert stamps(images) == pytest.approx(sent, abs=1e-9)
     assert [msg.width for msg in images] == [WIDTH] * 10 + [160] * 10 + [WIDTH] * 5
+
+
+def record_log(harness: RosHarness) -> List[Log]:
+    """Keep every /rosout line, including those logged before the subscription matched."""
+    lines: List[Log] = []
+    harness.peer.create_subscription(
+        Log, '/rosout', lines.append,
+        QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    return lines
+
+
+@pytest.mark.slow
+def test_node_says_what_it_waits_for(harness):
+    """With no camera the node logs and diagnoses the topic it waits for, then subscribes it."""
+    lines = record_log(harness)
+    diagnostics = harness.record(DiagnosticArray, '/diagnostics')
+    start = time.monotonic()
+    # Under sim time with no /clock yet, as when a bag is about to be played.
+    node = start_node(harness, use_sim_time=True)
+    topic = f'{harness.namespace}/image_raw'
+
+    def said(text: str) -> List[str]:
+        return [line.msg for line in list(lines)
+                if line.name == node.get_logger().name and text in line.msg]
+
+    def statuses() -> List[DiagnosticStatus]:
+        return [msg.status[0] for msg in list(diagnostics)
+                if msg.status[0].hardware_id == node.get_fully_qualified_name()]
+
+    assert wait_until(lambda: said(f'waiting for a publisher on {topic} (Image); will '
+                                   'subscribe matching its reliability'))
+    assert wait_until(lambda: statuses())
+    waiting = statuses()[0]
+    assert waiting.message == f'waiting for input on {topic}'
+    assert waiting.level == DiagnosticStatus.WARN
+    assert {pair.key: pair.value for pair in waiting.values}['input_topic'] == topic
+    assert node.get_subscriptions_info_by_topic(topic) == []
+
+    connect(harness, node)
+    assert wait_until(lambda: said(f'subscribed {topic} (reliable, matching its publishers)'))
+    seen = len(statuses())
+    assert wait_until(lambda: len(statuses()) > seen)
+    assert statuses()[-1].message == 'ok' and statuses()[-1].level == DiagnosticStatus.OK
+    # Once at start-up and every 5 s, not at every 0.2 s check.
+    assert 1 <= len(said('waiting for a publisher')) <= 1 + (time.monotonic() - start) / 5
 
 
 def test_params_file_holds_every_parameter_with_its_default(harness):
