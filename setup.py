@@ -37,7 +37,7 @@ setup(
             'stabilizer_demo = stabilizer_ros.offline.demo:main',
             'stabilizer_benchmark = stabilizer_ros.bench.benchmark:main',
             'stabilizer_flight_benchmark = stabilizer_ros.bench.flight_benchmark:main',
-            'stabilizer_node = stabilizer_ros.ros.node:main',
+            'stabilizer_node = stabilizer_ros.ros.stabilizer_node:main',
             'stabilizer_node_benchmark = stabilizer_ros.bench.node_benchmark:main',
             'stabilizer_soak = stabilizer_ros.bench.soak:main',
             'stabilize_bag = stabilizer_ros.offline.stabilize_bag:main',

@@ -1,9 +1,12 @@
-"""colcon's route to the tests: ``colcon test`` runs pytest only when setup.py says so."""
+"""setup.py as colcon reads it: pytest as the test runner, and entry points that exist."""
 
 import ast
+import importlib
 from pathlib import Path
 import re
 from typing import Dict
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -27,3 +30,16 @@ def test_colcon_takes_the_pytest_route():
     names = [re.match(r'[\w.-]+', requirement).group()
              for requirement in ast.literal_eval(by_name['test'])]
     assert 'pytest' in names
+
+
+def console_scripts():
+    """Return setup.py's console scripts as ``(name, module, function)``."""
+    scripts = ast.literal_eval(setup_keywords()['entry_points'])['console_scripts']
+    return [re.fullmatch(r'(\w+) = ([\w.]+):(\w+)', script).groups() for script in scripts]
+
+
+@pytest.mark.parametrize('name, module, function', console_scripts(), ids=lambda x: x)
+def test_entry_point_exists(name, module, function):
+    """Every console script names a function that exists (a stale venv script would hide it)."""
+    assert callable(getattr(importlib.import_module(module), function, None)), \
+        f'{name} = {module}:{function}: no such function'
