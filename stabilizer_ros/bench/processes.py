@@ -64,17 +64,37 @@ def fastdds_profile() -> Optional[Path]:
         return None
 
 
+def scripts_directory() -> Path:
+    """
+    Find the folder of the package's installed executables (its console scripts).
+
+    Beside this Python after a ``pip install``; in the ament install's ``lib/stabilizer_ros``
+    (where ``ros2 run`` looks) after a colcon build.
+
+    :return: the folder holding ``stabilizer_node``, or the one beside this Python when none does
+    """
+    candidates = [Path(sys.executable).parent]
+    try:
+        from ament_index_python.packages import get_package_prefix
+        candidates.append(Path(get_package_prefix(PACKAGE), 'lib', PACKAGE))
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    return next((folder for folder in candidates if (folder / 'stabilizer_node').exists()),
+                candidates[0])
+
+
 def node_command(namespace: str, *extra: str) -> List[str]:
     """
     Return the command line of a ``stabilizer_node`` in ``namespace``.
 
-    The installed executable is used when it sits beside this Python, the module otherwise.
+    The installed executable is used when there is one (:func:`scripts_directory`), the module
+    otherwise.
 
     :param namespace: the node's namespace (``-r __ns:=...``)
     :param extra: further ``--ros-args`` arguments (``-p``, ``-r``, ``--params-file``)
     :return: the command
     """
-    script = Path(sys.executable).parent / 'stabilizer_node'
+    script = scripts_directory() / 'stabilizer_node'
     program = [str(script)] if script.exists() else [sys.executable, '-m',
                                                      'stabilizer_ros.ros.stabilizer_node']
     return program + ['--ros-args', '-r', f'__ns:={namespace}', *extra]

@@ -1,7 +1,8 @@
-"""The package finds its share files where it runs from: a checkout, or an install."""
+"""The package finds its share files and executables in a checkout and in an install."""
 
 import pytest
-from stabilizer_ros.bench.processes import fastdds_profile, package_file
+from stabilizer_ros.bench.processes import (fastdds_profile, node_command, package_file,
+                                            scripts_directory)
 
 
 @pytest.mark.parametrize('parts', [('config', 'stabilizer.yaml'),
@@ -18,3 +19,9 @@ def test_missing_file_names_the_places_looked_at():
     with pytest.raises(FileNotFoundError, match=r'no config/missing\.yaml; looked at /'):
         package_file('config', 'missing.yaml')
     assert fastdds_profile() == package_file('config', 'fastdds_large_shm.xml')
+
+
+def test_scripts_directory_holds_the_console_scripts():
+    """The installed executables are found: beside this Python (pip), or colcon's lib folder."""
+    assert (scripts_directory() / 'stabilizer_node').is_file()
+    assert node_command('/ns')[0] == str(scripts_directory() / 'stabilizer_node')

@@ -11,18 +11,18 @@ from pathlib import Path
 import re
 import signal
 import subprocess
-import sys
 import time
 
 import cv2
 import numpy as np
 import pytest
 
+from stabilizer_ros.bench.processes import scripts_directory
 from stabilizer_ros.evaluation.synthetic import ShakySequence
 from stabilizer_ros.offline.demo import write_bag
 
 ROOT = Path(__file__).resolve().parents[2]
-BIN = Path(sys.executable).parent
+BIN = scripts_directory()
 # Each case starts console scripts of its own (about a second each here, 40 s in all).
 pytestmark = pytest.mark.slow
 SCRIPTS = re.findall(r"'(\w+) = stabilizer_ros\.[\w.]+:main'", (ROOT / 'setup.py').read_text())

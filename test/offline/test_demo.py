@@ -1,13 +1,12 @@
 """The demo command-line tool runs, prints its summary and writes its files."""
 
-from pathlib import Path
 import signal
 import subprocess
-import sys
 import time
 
 import cv2
 import pytest
+from stabilizer_ros.bench.processes import scripts_directory
 from stabilizer_ros.offline import demo
 
 pytestmark = pytest.mark.usefixtures('restore_opencv_threads')
@@ -35,7 +34,7 @@ def test_demo_runs_and_prints_the_summary(capsys, tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_exits_130_without_a_traceback(tmp_path):
     """SIGINT while the demo stabilizes stops it with status 130 and one line, no traceback."""
-    process = subprocess.Popen([str(Path(sys.executable).parent / 'stabilizer_demo'),
+    process = subprocess.Popen([str(scripts_directory() / 'stabilizer_demo'),
                                 '--frames', '2000', '--size', '320x240', '--out',
                                 str(tmp_path / 'demo')], stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)

@@ -12,16 +12,16 @@ import os
 from pathlib import Path
 import shutil
 import subprocess
-import sys
 
 import cv2
 import pytest
 
+from stabilizer_ros.bench.processes import scripts_directory
 from stabilizer_ros.evaluation.synthetic import ShakySequence
 from stabilizer_ros.evaluation.video_io import load_video as read_video_file
 from stabilizer_ros.offline.demo import write_bag
 
-BIN = Path(sys.executable).parent
+BIN = scripts_directory()
 MARKER = '.stabilizer_demo'  # the file by which the demo knows a folder it wrote
 
 
