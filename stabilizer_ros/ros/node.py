@@ -26,6 +26,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from .parameters import descriptor
 from ..bridge import conversions
 from ..bridge.messages import frame_messages, MessageClasses, MOTION_TOPICS
+from ..bridge.pacing import Pacer
 from ..bridge.settings import all_specs, NODE_NAME, Settings
 from ..bridge.stream import ImageStream, StreamFrame
 from ..core import Stabilizer
@@ -36,6 +37,7 @@ _ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last fr
 _TIMING_SAMPLES = 300
 _SMALL_DEPTH = 1000  # history of the per-frame motion and freeze topics: 3 s at 300 fps
 _JOIN_TIMEOUT = 30.0  # seconds for the worker to finish the queue at shutdown
+_PACING_BOUND = 2.0  # seconds the paced frames may take to leave at shutdown
 # Parameters rclpy and the middleware declare or read themselves.
 _ROS_OWN_NAMES = {'use_sim_time', 'start_type_description_service'}
 _ROS_OWN_PREFIXES = ('qos_overrides.',)
@@ -259,19 +261,39 @@ class StabilizerNode(Node):
     # -- worker ---------------------------------------------------------------------------
 
     def _work(self) -> None:
+        # The worker's own pacer, made in its thread so that it exists before the first frame.
+        self._pacer: Pacer[StreamFrame] = Pacer()
+        flush_at = time.monotonic() + self._settings.node.flush_timeout
         while True:
-            msg, stopping = self._intake.take(self._settings.node.flush_timeout)
+            msg, stopping = self._intake.take(self._wait(flush_at))
             if stopping:
                 break
+            silent = msg is None and time.monotonic() >= flush_at
             try:
-                if msg is None:
-                    self._publish_frames(self._stream.flush())
-                else:
-                    self._process(msg)
+                self._step(msg, silent)
             except Exception as error:  # noqa: B902, the worker must outlive any one frame
                 self._count_rejected(conversions.RejectReason.INTERNAL_ERROR,
                                      f'{type(error).__name__}: {error}')
-        self._publish_frames(self._apply_settings() + self._stream.flush())
+            if msg is not None or silent:
+                flush_at = time.monotonic() + self._settings.node.flush_timeout
+        self._pacer.add(self._apply_settings() + self._stream.flush(), time.monotonic(),
+                        own_slot=False)
+        self._finish_publishing()
+
+    def _wait(self, flush_at: float) -> float:
+        """Return the seconds until the next paced frame or, if sooner, the silence flush."""
+        now = time.monotonic()
+        paced = self._pacer.wait(now)
+        until_flush = flush_at - now
+        return max(until_flush if paced is None else min(paced, until_flush), 0.0)
+
+    def _step(self, msg: Optional[Any], silent: bool) -> None:
+        """Process a message, or flush after a silence, or publish the paced frames now due."""
+        if msg is not None:
+            self._pacer.took_in(time.monotonic())
+            self._process(msg)
+        else:
+            self._publish_frames(self._stream.flush() if silent else [], own_slot=False)
 
     def _count_rejected(self, reason: str, detail: str) -> None:
         with self._intake.lock:
@@ -301,17 +323,38 @@ class StabilizerNode(Node):
 
     # -- output ---------------------------------------------------------------------------
 
-    def _publish_frames(self, frames: List[StreamFrame]) -> None:
-        for item in frames:
-            with self._intake.lock:
-                self._intake.frames_out += 1
-                self._intake.frozen = item.frozen_total
-            messages = frame_messages(item.frame, item.header, item.encoding, RCLPY_CLASSES,
-                                      self.get_name(), item.frozen_run, item.frozen_total)
-            self._image_pub.publish(messages['image_stabilized'])
-            for topic in MOTION_TOPICS:
-                self._motion_pubs[topic].publish(messages[topic])
-            self._freeze_pub.publish(messages['freeze'])
+    def _publish_frames(self, frames: List[StreamFrame], own_slot: bool = True) -> None:
+        """
+        Queue frames behind those still waiting, and publish the ones whose turn has come.
+
+        :param frames: output frames, oldest first
+        :param own_slot: whether an input's push gave them (its one out may leave at once)
+        """
+        now = time.monotonic()
+        self._pacer.add(frames, now, own_slot)
+        for item in self._pacer.release(now):
+            self._publish_frame(item)
+
+    def _finish_publishing(self) -> None:
+        """Publish every frame still waiting, paced, the last within ``_PACING_BOUND`` s."""
+        deadline = time.monotonic() + _PACING_BOUND
+        while len(self._pacer):
+            now = time.monotonic()
+            period = min(self._pacer.period(), max(deadline - now, 0.0) / len(self._pacer))
+            for item in self._pacer.release(now, period):
+                self._publish_frame(item)
+            time.sleep(self._pacer.wait(time.monotonic()) or 0.0)
+
+    def _publish_frame(self, item: StreamFrame) -> None:
+        with self._intake.lock:
+            self._intake.frames_out += 1
+            self._intake.frozen = item.frozen_total
+        messages = frame_messages(item.frame, item.header, item.encoding, RCLPY_CLASSES,
+                                  self.get_name(), item.frozen_run, item.frozen_total)
+        self._image_pub.publish(messages['image_stabilized'])
+        for topic in MOTION_TOPICS:
+            self._motion_pubs[topic].publish(messages[topic])
+        self._freeze_pub.publish(messages['freeze'])
 
     def _publish_diagnostics(self) -> None:
         stats = self._intake
@@ -350,6 +393,9 @@ class StabilizerNode(Node):
     def close(self, timeout: float = _ACK_TIMEOUT) -> bool:
         """
         Process what is queued, flush the held frames, and wait for them to be acknowledged.
+
+        The flushed frames leave at the stream's pace, all within ``_PACING_BOUND`` seconds,
+        before the wait for acknowledgements starts.
 
         :param timeout: seconds to wait for the subscribers' acknowledgements
         :return: True when every reliable subscriber acknowledged everything
