@@ -7,7 +7,7 @@ stream's frame period, so such a subscriber loses none of them.
 """
 
 import time
-from typing import List
+from typing import Any, List, Tuple
 
 import pytest
 from rclpy.parameter import Parameter
@@ -20,8 +20,9 @@ from stabilizer_ros.ros.node import StabilizerNode
 
 pytestmark = pytest.mark.ros
 WIDTH, HEIGHT = 320, 240
-BURSTS, FRAMES, FPS = 20, 15, 100.0
+BURSTS, FRAMES, FPS = 20, 15, 60.0  # the rate of most drone cameras in their 60 fps mode
 FLUSH_TIMEOUT = 0.3
+WINDOW_AFTER = 12  # the window the second test changes to: a flush while streaming
 
 
 @pytest.fixture
@@ -51,20 +52,55 @@ def play(publisher, frames: list) -> None:
         publisher.publish(msg)
 
 
-@pytest.mark.slow
-def test_a_depth_10_subscriber_gets_every_flushed_frame(harness):
-    """Twenty bursts, each flushed by a silence longer than flush_timeout: all 300 arrive."""
+def assert_all_in_order(received: List[float], sent: List[float]) -> None:
+    """Check that every stamp sent was received, in the order sent; name the missing ones."""
+    got = {round(stamp * 1e6) for stamp in received}
+    missing = [index for index, stamp in enumerate(sent) if round(stamp * 1e6) not in got]
+    assert received == pytest.approx(sent, abs=1e-9), \
+        f'{len(received)} of {len(sent)} received; missing (index sent) {missing}'
+
+
+def connected(harness: RosHarness, flush_timeout: float) -> Tuple[StabilizerNode, Any]:
+    """Start a node, and return it with a camera publisher, both matched."""
     node = harness.add_node(StabilizerNode(
         context=harness.context, namespace=harness.namespace,
-        parameter_overrides=[Parameter('flush_timeout', value=FLUSH_TIMEOUT)]))
-    received = depth_10_subscriber(harness)
+        parameter_overrides=[Parameter('flush_timeout', value=flush_timeout)]))
     publisher = harness.publisher(Image, 'image_raw')
     assert wait_until(lambda: publisher.get_subscription_count() > 0
                       and node.count_subscribers('image_stabilized') > 0)
+    return node, publisher
+
+
+@pytest.mark.slow
+def test_a_depth_10_subscriber_gets_every_flushed_frame(harness):
+    """Twenty bursts, each flushed by a silence longer than flush_timeout: all 300 arrive."""
+    received = depth_10_subscriber(harness)
+    node, publisher = connected(harness, FLUSH_TIMEOUT)
     frames = list(ShakySequence(WIDTH, HEIGHT, BURSTS * FRAMES, fps=FPS, seed=13))
     for burst in range(BURSTS):
         play(publisher, frames[burst * FRAMES:(burst + 1) * FRAMES])
         # The silence: the node flushes after FLUSH_TIMEOUT; go on once all is out (or lost).
         wait_until(lambda: len(received) >= (burst + 1) * FRAMES, timeout=2.0)
-    assert received == pytest.approx([stamp for _, stamp in frames], abs=1e-9), \
-        f'{len(received)} of {len(frames)} received'
+    assert_all_in_order(received, [stamp for _, stamp in frames])
+
+
+@pytest.mark.slow
+def test_flushes_while_streaming_and_at_shutdown_are_paced_too(harness):
+    """Stamps going back, a window change, then close(): a depth-10 subscriber gets them all."""
+    received = depth_10_subscriber(harness)
+    node, publisher = connected(harness, flush_timeout=30.0)
+    shaky = list(ShakySequence(WIDTH, HEIGHT, 8 * FRAMES, fps=FPS, seed=14))
+    blocks = [[(image, stamp + 100.0 - block) for image, stamp in
+               shaky[block * FRAMES:(block + 1) * FRAMES]] for block in range(8)]
+    for block, frames in enumerate(blocks):
+        if block == 4:
+            change = Parameter('intention.window_after', value=WINDOW_AFTER)
+            assert node.set_parameters([change])[0].successful
+        play(publisher, frames)
+    sent = [stamp for frames in blocks for _, stamp in frames]
+    # All out but the window held: the node took the last frame in. Then close() flushes.
+    wait_until(lambda: len(received) >= len(sent) - WINDOW_AFTER)
+    assert node.close()
+    wait_until(lambda: len(received) >= len(sent), timeout=5.0)
+    assert_all_in_order(received, sent)
+
