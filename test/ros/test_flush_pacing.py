@@ -103,4 +103,3 @@ def test_flushes_while_streaming_and_at_shutdown_are_paced_too(harness):
     assert node.close()
     wait_until(lambda: len(received) >= len(sent), timeout=5.0)
     assert_all_in_order(received, sent)
-
