@@ -9,6 +9,7 @@ stream's frame period, so such a subscriber loses none of them.
 import time
 from typing import Any, List, Tuple
 
+import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -20,7 +21,7 @@ from stabilizer_ros.ros.node import StabilizerNode
 
 pytestmark = pytest.mark.ros
 WIDTH, HEIGHT = 320, 240
-BURSTS, FRAMES, FPS = 20, 15, 60.0  # the rate of most drone cameras in their 60 fps mode
+BURSTS, FRAMES, FPS = 20, 15, 60.0  # FPS: the fault harness's camera rate
 FLUSH_TIMEOUT = 0.3
 WINDOW_AFTER = 12  # the window the second test changes to: a flush while streaming
 
@@ -43,7 +44,7 @@ def depth_10_subscriber(harness: RosHarness) -> List[float]:
     return stamps
 
 
-def play(publisher, frames: list) -> None:
+def play(publisher: Any, frames: List[Tuple[np.ndarray, float]]) -> None:
     """Publish ``(image, stamp)`` pairs at FPS, as a camera would."""
     messages = [image_message(image, stamp) for image, stamp in frames]
     start = time.monotonic()
