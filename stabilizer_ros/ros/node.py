@@ -8,10 +8,9 @@ counted.
 """
 
 import array
-from collections import Counter, deque
 import threading
 import time
-from typing import Any, Deque, Dict, List, Optional, Tuple
+from typing import Any, List, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
@@ -24,6 +23,7 @@ from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
 from sensor_msgs.msg import CompressedImage, Image
 
+from .intake import Intake, RateLimitedLog
 from .parameters import descriptor
 from ..bridge import conversions
 from ..bridge.messages import frame_messages, MessageClasses, MOTION_TOPICS
@@ -33,9 +33,8 @@ from ..bridge.stream import ImageStream, StreamFrame
 from ..core import Stabilizer
 from ..core.estimation import check_available
 
-_LOG_INTERVAL = 5.0  # seconds between repeats of one kind of warning
+_WAITING_INTERVAL = 5.0  # seconds between the lines saying what input the node waits for
 _ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last frames
-_TIMING_SAMPLES = 300
 _SMALL_DEPTH = 1000  # history of the per-frame motion and freeze topics: 3 s at 300 fps
 _JOIN_TIMEOUT = 30.0  # seconds for the worker to finish the queue at shutdown
 _PACING_BOUND = 2.0  # seconds the paced frames may take to leave at shutdown
@@ -56,84 +55,6 @@ RCLPY_CLASSES = MessageClasses(
     diagnostic_status=DiagnosticStatus, key_value=KeyValue, image_data=_image_data)
 
 
-class _RateLimitedLog:
-    """Log each kind of problem at most once per interval, with the count since."""
-
-    def __init__(self, logger: Any) -> None:
-        self._logger = logger
-        self._lock = threading.Lock()
-        self._last: Dict[str, float] = {}
-        self._suppressed: Counter = Counter()
-
-    def warning(self, kind: str, text: str) -> None:
-        now = time.monotonic()
-        with self._lock:
-            if now - self._last.get(kind, -_LOG_INTERVAL) < _LOG_INTERVAL:
-                self._suppressed[kind] += 1
-                return
-            repeats = self._suppressed.pop(kind, 0)
-            self._last[kind] = now
-        suffix = f' ({repeats} more since the last report)' if repeats else ''
-        self._logger.warning(text + suffix)
-
-
-class _Intake:
-    """
-    The drop-oldest input queue, the pending settings and the counters, under one lock.
-
-    The subscription callback puts, the worker takes and counts, the diagnostics timer reads:
-    every field is touched only while holding ``lock``.
-    """
-
-    def __init__(self, capacity: int) -> None:
-        self.lock = threading.Condition()
-        self.capacity = capacity
-        self.queue: Deque[Any] = deque()
-        self.stopping = False
-        self.pending: Optional[Settings] = None
-        self.frames_in = 0
-        self.frames_out = 0
-        self.frozen = 0
-        self.dropped = 0
-        self.rejected: Counter = Counter()
-        self.segment_breaks: Dict[str, int] = {}
-        self.processing: Deque[float] = deque(maxlen=_TIMING_SAMPLES)
-        self.reported = (0, 0, time.monotonic())
-
-    def put(self, msg: Any) -> bool:
-        """Queue a message; return True when the oldest waiting one was dropped for it."""
-        with self.lock:
-            dropped = len(self.queue) >= self.capacity
-            if dropped:
-                self.queue.popleft()
-                self.dropped += 1
-            self.queue.append(msg)
-            self.lock.notify()
-        return dropped
-
-    def take(self, timeout: float) -> Tuple[Optional[Any], bool]:
-        """Wait for a message; return ``(message, stopping)``, message None on timeout."""
-        with self.lock:
-            if not self.queue and not self.stopping:
-                self.lock.wait(timeout)
-            if self.queue:
-                self.frames_in += 1
-                return self.queue.popleft(), False
-            return None, self.stopping
-
-    def stop(self) -> None:
-        """Make the worker finish what is queued and stop."""
-        with self.lock:
-            self.stopping = True
-            self.lock.notify()
-
-    def take_settings(self) -> Optional[Settings]:
-        """Return the settings accepted since the last call, or None."""
-        with self.lock:
-            settings, self.pending = self.pending, None
-        return settings
-
-
 class StabilizerNode(Node):
     """Subscribe ``image_raw``, publish ``image_stabilized``, motion and freeze topics."""
 
@@ -150,8 +71,8 @@ class StabilizerNode(Node):
         self._stabilizer = Stabilizer(self._settings.core)
         self._stream = ImageStream(self._stabilizer, self._settings.node.input_compressed,
                                    self._settings.node.max_image_pixels)
-        self._intake = _Intake(self._settings.node.queue_size)
-        self._log = _RateLimitedLog(self.get_logger())
+        self._intake = Intake(self._settings.node.queue_size)
+        self._log = RateLimitedLog(self.get_logger())
         self._warn_unknown_overrides()
         self._create_publishers()
         compressed = self._settings.node.input_compressed
@@ -235,7 +156,7 @@ class StabilizerNode(Node):
     def _log_waiting(self) -> None:
         """Name the topic waited for: at start-up, then every few seconds until it is published."""
         now = time.monotonic()
-        if self._waiting_logged is not None and now - self._waiting_logged < _LOG_INTERVAL:
+        if self._waiting_logged is not None and now - self._waiting_logged < _WAITING_INTERVAL:
             return
         self._waiting_logged = now
         self.get_logger().info(

@@ -1,0 +1,94 @@
+"""
+What the node's threads share: the drop-oldest input queue and its counters, and the log.
+
+The subscription callback puts messages, the worker takes them and counts, the diagnostics
+timer reads the counts; :class:`Intake` keeps all of it under one lock.
+"""
+
+from collections import Counter, deque
+import threading
+import time
+from typing import Any, Deque, Dict, Optional, Tuple
+
+from ..bridge.settings import Settings
+
+_LOG_INTERVAL = 5.0  # seconds between repeats of one kind of warning
+_TIMING_SAMPLES = 300
+
+
+class RateLimitedLog:
+    """Log each kind of problem at most once per interval, with the count since."""
+
+    def __init__(self, logger: Any) -> None:
+        self._logger = logger
+        self._lock = threading.Lock()
+        self._last: Dict[str, float] = {}
+        self._suppressed: Counter = Counter()
+
+    def warning(self, kind: str, text: str) -> None:
+        now = time.monotonic()
+        with self._lock:
+            if now - self._last.get(kind, -_LOG_INTERVAL) < _LOG_INTERVAL:
+                self._suppressed[kind] += 1
+                return
+            repeats = self._suppressed.pop(kind, 0)
+            self._last[kind] = now
+        suffix = f' ({repeats} more since the last report)' if repeats else ''
+        self._logger.warning(text + suffix)
+
+
+class Intake:
+    """
+    The drop-oldest input queue, the pending settings and the counters, under one lock.
+
+    The subscription callback puts, the worker takes and counts, the diagnostics timer reads:
+    every field is touched only while holding ``lock``.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.lock = threading.Condition()
+        self.capacity = capacity
+        self.queue: Deque[Any] = deque()
+        self.stopping = False
+        self.pending: Optional[Settings] = None
+        self.frames_in = 0
+        self.frames_out = 0
+        self.frozen = 0
+        self.dropped = 0
+        self.rejected: Counter = Counter()
+        self.segment_breaks: Dict[str, int] = {}
+        self.processing: Deque[float] = deque(maxlen=_TIMING_SAMPLES)
+        self.reported = (0, 0, time.monotonic())
+
+    def put(self, msg: Any) -> bool:
+        """Queue a message; return True when the oldest waiting one was dropped for it."""
+        with self.lock:
+            dropped = len(self.queue) >= self.capacity
+            if dropped:
+                self.queue.popleft()
+                self.dropped += 1
+            self.queue.append(msg)
+            self.lock.notify()
+        return dropped
+
+    def take(self, timeout: float) -> Tuple[Optional[Any], bool]:
+        """Wait for a message; return ``(message, stopping)``, message None on timeout."""
+        with self.lock:
+            if not self.queue and not self.stopping:
+                self.lock.wait(timeout)
+            if self.queue:
+                self.frames_in += 1
+                return self.queue.popleft(), False
+            return None, self.stopping
+
+    def stop(self) -> None:
+        """Make the worker finish what is queued and stop."""
+        with self.lock:
+            self.stopping = True
+            self.lock.notify()
+
+    def take_settings(self) -> Optional[Settings]:
+        """Return the settings accepted since the last call, or None."""
+        with self.lock:
+            settings, self.pending = self.pending, None
+        return settings
