@@ -87,6 +87,11 @@ class Intake:
             self.stopping = True
             self.lock.notify()
 
+    def offer_settings(self, settings: Settings) -> None:
+        """Hand accepted settings to the worker, for its next frame (a newer offer replaces)."""
+        with self.lock:
+            self.pending = settings
+
     def take_settings(self) -> Optional[Settings]:
         """Return the settings accepted since the last call, or None."""
         with self.lock:

@@ -87,6 +87,7 @@ class StabilizerNode(Node):
         self._diagnostics_timer = self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._accept_parameters)
+        self._pacer: Pacer[StreamFrame] = Pacer()  # the worker's alone
         self._worker = threading.Thread(target=self._work, name='stabilizer', daemon=True)
         self._worker.start()
         self._connect_input()
@@ -178,8 +179,7 @@ class StabilizerNode(Node):
         settings = self._changed_settings(parameters)
         if settings is not self._accepted:
             self._accepted = settings
-            with self._intake.lock:
-                self._intake.pending = settings
+            self._intake.offer_settings(settings)
 
     def _changed_settings(self, parameters: List[Any]) -> Settings:
         changes = {p.name: p.value for p in parameters if p.name in self._specs}
@@ -199,8 +199,6 @@ class StabilizerNode(Node):
     # -- worker ---------------------------------------------------------------------------
 
     def _work(self) -> None:
-        # The worker's own pacer, made in its thread so that it exists before the first frame.
-        self._pacer: Pacer[StreamFrame] = Pacer()
         flush_at = time.monotonic() + self._settings.node.flush_timeout
         while True:
             msg, stopping = self._intake.take(self._wait(flush_at))
