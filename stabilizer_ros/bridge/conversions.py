@@ -206,6 +206,23 @@ def compressed_to_array(msg: Any, max_pixels: int = DEFAULT_MAX_PIXELS) -> np.nd
     return image
 
 
+def decode(msg: Any, compressed: bool,
+           max_pixels: int = DEFAULT_MAX_PIXELS) -> Tuple[np.ndarray, str]:
+    """
+    Decode an Image or CompressedImage message to the array the core takes, and its encoding.
+
+    :param msg: the message (rclpy's or rosbags' class)
+    :param compressed: whether it is a ``CompressedImage``
+    :param max_pixels: the most pixels the image may have
+    :return: the array, and its ROS encoding (the decoded one for compressed data)
+    :raises BadImage: when the message gives no usable image
+    """
+    if compressed:
+        image = compressed_to_array(msg, max_pixels)
+        return image, encoding_of_decoded(image)
+    return image_to_array(msg, max_pixels), msg.encoding
+
+
 def encoding_of_decoded(image: np.ndarray) -> str:
     """
     Return the ROS encoding of an image decoded from a compressed message.

@@ -8,7 +8,7 @@ an output that fails to publish leaves nothing behind.
 """
 
 from dataclasses import dataclass
-from typing import Any, List, Protocol, Tuple
+from typing import Any, List, Protocol
 
 import numpy as np
 
@@ -74,7 +74,7 @@ class ImageStream:
         :return: the frames completed by it
         :raises conversions.BadImage: when the message gives no usable frame (nothing changes)
         """
-        image, encoding = self._decode(msg)
+        image, encoding = conversions.decode(msg, self._compressed, self.max_pixels)
         stamp = conversions.stamp_seconds(msg.header.stamp)
         try:
             frames = self.sink.push(image, stamp, _Source(image, msg.header, encoding, extra))
@@ -106,9 +106,3 @@ class ImageStream:
             paired.append(StreamFrame(frame, source.image, source.header, source.encoding,
                                       source.extra, self._frozen_run, self._frozen_total))
         return paired
-
-    def _decode(self, msg: Any) -> Tuple[np.ndarray, str]:
-        if self._compressed:
-            image = conversions.compressed_to_array(msg, self.max_pixels)
-            return image, conversions.encoding_of_decoded(image)
-        return conversions.image_to_array(msg, self.max_pixels), msg.encoding

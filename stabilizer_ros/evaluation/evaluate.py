@@ -22,7 +22,7 @@ import numpy as np
 from .paper_metrics import ItfMeter
 from .standard_metrics import CroppingMeter, StabilityMeter
 from .video_io import video_frames
-from ..bridge.conversions import compressed_to_array, image_to_array
+from ..bridge.conversions import decode
 from ..cli import bag_problem, check_paths, first_line, INTERRUPTED, json_text, ToolError
 
 BAG_SUFFIXES = ('.bag', '.db3', '.mcap')
@@ -96,8 +96,7 @@ def read_bag(path: Path, topic: str) -> Iterator[Keyed]:
                                   f'{", ".join(found) or "none"}')
         for connection, _, raw in reader.messages(connections=images):
             msg = reader.deserialize(raw, connection.msgtype)
-            image = image_to_array(msg) if connection.msgtype == IMAGE_TYPE \
-                else compressed_to_array(msg)
+            image, _ = decode(msg, compressed=connection.msgtype == COMPRESSED_TYPE)
             yield int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec), \
                 image
     finally:
