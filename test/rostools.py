@@ -118,6 +118,20 @@ class RosHarness:
         return self.peer.create_publisher(msg_type, topic,
                                           QoSProfile(depth=depth, reliability=reliability))
 
+    def subscribed_publisher(self, msg_type: Any, topic: str, timeout: float = 20.0):
+        """
+        Create a reliable publisher and wait until a subscriber (the node under test) matches it.
+
+        :param msg_type: message class
+        :param topic: topic name
+        :param timeout: seconds to wait
+        :return: the publisher
+        """
+        publisher = self.publisher(msg_type, topic)
+        assert wait_until(lambda: publisher.get_subscription_count() > 0, timeout), \
+            f'nothing subscribed {topic} within {timeout:g} s'
+        return publisher
+
     def record(self, msg_type: Any, topic: str) -> List[Any]:
         """
         Subscribe (reliable, deep history) and keep every message received.

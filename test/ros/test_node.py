@@ -42,9 +42,7 @@ def start_node(harness: RosHarness, **parameters) -> StabilizerNode:
 def connect(harness: RosHarness, node: StabilizerNode, topic: str = 'image_raw',
             msg_type=Image):
     """Publish on the input topic and wait until the node has subscribed."""
-    publisher = harness.publisher(msg_type, topic)
-    assert wait_until(lambda: publisher.get_subscription_count() > 0), 'node never subscribed'
-    return publisher
+    return harness.subscribed_publisher(msg_type, topic)
 
 
 def status_values(msg: DiagnosticArray) -> Dict[str, str]:

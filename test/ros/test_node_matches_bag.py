@@ -38,8 +38,7 @@ def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):
             + [Parameter('flush_timeout', value=2.0)]))
         images = harness.record(Image, 'image_stabilized')
         corrections = harness.record(TransformStamped, 'stabilizer/correction')
-        publisher = harness.publisher(Image, 'image_raw')
-        assert wait_until(lambda: publisher.get_subscription_count() > 0)
+        publisher = harness.subscribed_publisher(Image, 'image_raw')
         for image, stamp in sequence:
             publisher.publish(image_message(image, stamp, frame_id='cam'))
         assert wait_until(lambda: len(images) == 36 and len(corrections) == 36)

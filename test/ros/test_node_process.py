@@ -54,8 +54,7 @@ def test_process_serves_parameters_and_flushes_on_sigint(harness, tmp_path):
     try:
         images = harness.record(Image, 'image_stabilized')
         freezes = harness.record(DiagnosticArray, 'stabilizer/freeze')
-        publisher = harness.publisher(Image, 'image_raw')
-        assert wait_until(lambda: publisher.get_subscription_count() > 0, timeout=30.0)
+        publisher = harness.subscribed_publisher(Image, 'image_raw', timeout=30.0)
         sequence = ShakySequence(320, 240, 30, seed=6)
         for image, stamp in sequence:
             publisher.publish(image_message(image, stamp))
@@ -131,8 +130,8 @@ def test_decompression_bombs_leave_memory_bounded(harness, bomb, limit):
     try:
         images = harness.record(Image, 'image_stabilized')
         diagnostics = harness.record(DiagnosticArray, '/diagnostics')
-        publisher = harness.publisher(CompressedImage, 'image_raw/compressed')
-        assert wait_until(lambda: publisher.get_subscription_count() > 0, timeout=30.0)
+        publisher = harness.subscribed_publisher(CompressedImage, 'image_raw/compressed',
+                                                 timeout=30.0)
         sequence = ShakySequence(320, 240, 40, seed=9)
         good = [cv2.imencode('.png', image)[1].tobytes() for image, _ in sequence]
         for index in range(20):
