@@ -23,8 +23,9 @@ def generate_launch_description() -> LaunchDescription:
                               description='Parameters file of the stabilizer node'),
         DeclareLaunchArgument('input', default_value='image_raw',
                               description='Camera image topic to stabilize'),
-        DeclareLaunchArgument('output', default_value='image_stabilized',
-                              description='Stabilized image topic'),
+        DeclareLaunchArgument('output', default_value='stabilized/image_raw',
+                              description='Stabilized image topic (its camera_info and '
+                              'compressed topics are its image_transport siblings)'),
         DeclareLaunchArgument('namespace', default_value='',
                               description='Namespace, one per camera'),
         DeclareLaunchArgument('use_sim_time', default_value='false',
@@ -41,5 +42,5 @@ def generate_launch_description() -> LaunchDescription:
         parameters=[LaunchConfiguration('params_file'), switches],
         remappings=[('image_raw', LaunchConfiguration('input')),
                     ('image_raw/compressed', [LaunchConfiguration('input'), '/compressed']),
-                    ('image_stabilized', LaunchConfiguration('output'))])
+                    ('stabilized/image_raw', LaunchConfiguration('output'))])
     return LaunchDescription(arguments + [node])

@@ -49,7 +49,7 @@ def _sink(args: argparse.Namespace) -> None:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9 - 1.0
         received[round(stamp * args.fps)] = time.time()
 
-    node.create_subscription(Image, 'image_stabilized', keep,
+    node.create_subscription(Image, 'stabilized/image_raw', keep,
                              QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
     deadline = time.monotonic() + args.frames / args.fps + 40.0
     idle_since = time.monotonic()

@@ -4,10 +4,10 @@ Load and soak runs of ``stabilizer_node``: sustained load, overload, several cam
 ``stabilizer_soak`` starts one node process per camera (namespace ``/soak_<pid>/cam<k>``, its
 ``image_raw`` remapped to the camera's ``camera/image_raw``), one camera process that publishes
 generated bgr8 frames for every camera at a fixed rate (reliable, stamped with the wall clock),
-and subscribes to every ``image_stabilized`` itself. Every ``--interval`` seconds it samples each
-node's RSS (``VmRSS`` of ``/proc/<pid>/status``) and its ``/diagnostics`` and prints a row; at
-the end it prints a verdict per phase and camera: frames sent, taken in, out and received,
-dropped, order, output age, processing p95, RSS growth.
+and subscribes to every ``stabilized/image_raw`` itself. Every ``--interval`` seconds it samples
+each node's RSS (``VmRSS`` of ``/proc/<pid>/status``) and its ``/diagnostics`` and prints a
+row; at the end it prints a verdict per phase and camera: frames sent, taken in, out and
+received, dropped, order, output age, processing p95, RSS growth.
 
 - default: sustained load (``--size 1280x720 --fps 30 --minutes 10``): every frame out, none
   dropped, RSS growth under 5 %;

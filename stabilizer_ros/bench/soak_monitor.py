@@ -1,7 +1,7 @@
 """
 The monitor of ``stabilizer_soak``: every camera's output and its node's diagnostics and RSS.
 
-It subscribes to every ``image_stabilized`` (the header stamp of each frame and when it came)
+It subscribes to every ``stabilized/image_raw`` (the header stamp of each frame and when it came)
 and to ``/diagnostics`` in a thread of its own, and samples every node at an interval.
 """
 
@@ -46,7 +46,7 @@ class Monitor:
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         self._subscriptions = [
             self.node.create_subscription(
-                Image, f'cam{camera.index}/image_stabilized',
+                Image, f'cam{camera.index}/stabilized/image_raw',
                 lambda raw, camera=camera: self._image(camera, raw), qos, raw=True)
             for camera in cameras]
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics, 50)

@@ -15,6 +15,9 @@ from . import conversions
 from ..core import image_center, Motion, StabilizedFrame
 
 MOTION_TOPICS = ('motion_intention', 'motion_measured', 'correction')
+# The stabilized camera's topics, image_transport siblings in a namespace of their own (as
+# image_proc's resize/ is), so its camera_info cannot be mistaken for the camera's.
+IMAGE_TOPIC = 'stabilized/image_raw'
 
 
 @dataclass(frozen=True)
@@ -45,10 +48,10 @@ def frame_messages(frame: StabilizedFrame, header: Any, encoding: str,
     :param name: the freeze status name prefix (the node's name)
     :param frozen_run: length of the frozen run this frame ends (0 when kept)
     :param frozen_total: frames frozen so far, this one included
-    :return: messages keyed ``image_stabilized``, the :data:`MOTION_TOPICS` and ``freeze``
+    :return: messages keyed ``image``, the :data:`MOTION_TOPICS` and ``freeze``
     """
     height, width, step, data = conversions.array_to_image_fields(frame.image, encoding)
-    messages = {'image_stabilized': classes.image(
+    messages = {'image': classes.image(
         header=header, height=height, width=width, encoding=encoding, is_bigendian=0,
         step=step, data=classes.image_data(data))}
     warp = Motion.from_matrix(frame.warp, image_center(width, height))

@@ -25,7 +25,7 @@ from rosbags.typesys import get_typestore, Stores
 from .progress import Progress
 from .run import OfflineRun, run_tool
 from ..bridge.conversions import BadImage, RejectReason
-from ..bridge.messages import frame_messages, MessageClasses, MOTION_TOPICS
+from ..bridge.messages import frame_messages, IMAGE_TOPIC, MessageClasses, MOTION_TOPICS
 from ..bridge.settings import NODE_NAME, Settings
 from ..bridge.stream import ImageStream, StreamFrame
 from ..cli import (BAG_METADATA, bag_problem, check_paths, first_line, int_type,
@@ -42,7 +42,7 @@ ROSBAGS_CLASSES = MessageClasses(
     diagnostic_array=_T['diagnostic_msgs/msg/DiagnosticArray'],
     diagnostic_status=_T['diagnostic_msgs/msg/DiagnosticStatus'],
     key_value=_T['diagnostic_msgs/msg/KeyValue'], image_data=np.array)
-OUTPUT_TYPES = {'image_stabilized': 'sensor_msgs/msg/Image',
+OUTPUT_TYPES = {'image': 'sensor_msgs/msg/Image',
                 **dict.fromkeys(MOTION_TOPICS, 'geometry_msgs/msg/TransformStamped'),
                 'freeze': 'diagnostic_msgs/msg/DiagnosticArray'}
 
@@ -52,13 +52,13 @@ def output_topics(image_topic: str) -> Dict[str, str]:
     Name the output topics next to the image topic's namespace, as the node's would be.
 
     :param image_topic: e.g. ``/camera/image_raw`` (or ``/camera/image_raw/compressed``)
-    :return: e.g. ``{'image_stabilized': '/camera/image_stabilized',
+    :return: e.g. ``{'image': '/camera/stabilized/image_raw',
         'freeze': '/camera/stabilizer/freeze', ...}``
     """
     base = image_topic[:-len('/compressed')] if image_topic.endswith('/compressed') \
         else image_topic
     namespace = base.rsplit('/', 1)[0]
-    return {key: f'{namespace}/image_stabilized' if key == 'image_stabilized'
+    return {key: f'{namespace}/{IMAGE_TOPIC}' if key == 'image'
             else f'{namespace}/{NODE_NAME}/{key}' for key in OUTPUT_TYPES}
 
 

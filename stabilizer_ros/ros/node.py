@@ -26,7 +26,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from .intake import Intake, RateLimitedLog
 from .parameters import descriptor
 from ..bridge import conversions
-from ..bridge.messages import frame_messages, MessageClasses, MOTION_TOPICS
+from ..bridge.messages import frame_messages, IMAGE_TOPIC, MessageClasses, MOTION_TOPICS
 from ..bridge.pacing import Pacer
 from ..bridge.settings import all_specs, NODE_NAME, Settings
 from ..bridge.stream import ImageStream, StreamFrame
@@ -56,7 +56,7 @@ RCLPY_CLASSES = MessageClasses(
 
 
 class StabilizerNode(Node):
-    """Subscribe ``image_raw``, publish ``image_stabilized``, motion and freeze topics."""
+    """Subscribe ``image_raw``, publish ``stabilized/image_raw``, motion and freeze topics."""
 
     def __init__(self, **kwargs: Any) -> None:
         """
@@ -123,7 +123,7 @@ class StabilizerNode(Node):
         small = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(depth, _SMALL_DEPTH),
                            reliability=ReliabilityPolicy.RELIABLE)
         overrides = QoSOverridingOptions.with_default_policies()
-        self._image_pub = self.create_publisher(Image, 'image_stabilized', qos,
+        self._image_pub = self.create_publisher(Image, IMAGE_TOPIC, qos,
                                                 qos_overriding_options=overrides)
         self._motion_pubs = {
             name: self.create_publisher(TransformStamped, '~/' + name, small,
@@ -287,7 +287,7 @@ class StabilizerNode(Node):
             self._intake.frozen = item.frozen_total
         messages = frame_messages(item.frame, item.header, item.encoding, RCLPY_CLASSES,
                                   self.get_name(), item.frozen_run, item.frozen_total)
-        self._image_pub.publish(messages['image_stabilized'])
+        self._image_pub.publish(messages['image'])
         for topic in MOTION_TOPICS:
             self._motion_pubs[topic].publish(messages[topic])
         self._freeze_pub.publish(messages['freeze'])

@@ -41,7 +41,7 @@ example:
 def _parser() -> argparse.ArgumentParser:
     return argparse.ArgumentParser(
         prog='stabilizer_node', formatter_class=argparse.RawDescriptionHelpFormatter,
-        description='Stabilize image_raw into image_stabilized (ROS 2 node "stabilizer"); '
+        description='Stabilize image_raw into stabilized/image_raw (ROS 2 node "stabilizer"); '
         'runs until Ctrl-C or SIGTERM.', epilog=_USAGE_EPILOG)
 
 

@@ -312,7 +312,7 @@ def test_evaluate_tool_on_a_bag_pairs_by_stamp(small_pair, tmp_path, capsys):
     lost = 7
     with Writer(bag, version=9) as writer:
         raw = writer.add_connection('/camera/image_raw', 'sensor_msgs/msg/Image', typestore=ROS2)
-        out = writer.add_connection('/camera/image_stabilized/compressed',
+        out = writer.add_connection('/camera/stabilized/image_raw/compressed',
                                     'sensor_msgs/msg/CompressedImage', typestore=ROS2)
         for index, (image, result, stamp) in enumerate(zip(original, stabilized, stamps)):
             time_ns = 10 ** 9 + round(stamp * 1e9)
@@ -322,7 +322,8 @@ def test_evaluate_tool_on_a_bag_pairs_by_stamp(small_pair, tmp_path, capsys):
                 writer.write(out, time_ns + 1000, ROS2.serialize_cdr(
                     compressed_message(result, stamp), 'sensor_msgs/msg/CompressedImage'))
     out_json = tmp_path / 'bag.json'
-    assert evaluate.main([f'{bag}:/camera/image_raw', f'{bag}:camera/image_stabilized/compressed',
+    assert evaluate.main([f'{bag}:/camera/image_raw',
+                          f'{bag}:camera/stabilized/image_raw/compressed',
                           '--json', str(out_json)]) == 0
     printed = capsys.readouterr().out
     assert 'pairs by stamp' in printed and f'pairs {len(original) - 1} (fit failed 0)' in printed

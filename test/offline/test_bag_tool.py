@@ -46,7 +46,7 @@ def test_round_trip_keeps_every_topic_and_adds_the_outputs(tmp_path, sequence, s
     assert [m.data for _, m in result['/chatter']] == [m.data for _, m in source['/chatter']]
     assert len(result[TOPIC]) == FRAMES
     outputs = bag_tool.output_topics(TOPIC)
-    assert outputs['image_stabilized'] == '/cam/image_stabilized'
+    assert outputs['image'] == '/cam/stabilized/image_raw'
     assert outputs['freeze'] == '/cam/stabilizer/freeze'
     for name in outputs.values():
         assert stamps(result[name]) == pytest.approx(list(sequence.stamps), abs=1e-9)
@@ -54,7 +54,7 @@ def test_round_trip_keeps_every_topic_and_adds_the_outputs(tmp_path, sequence, s
     stabilizer = Stabilizer(StabilizerConfig())
     expected = [o for image, stamp in sequence for o in stabilizer.push(image, stamp)]
     expected += stabilizer.flush()
-    for (_, msg), core in zip(result[outputs['image_stabilized']], expected):
+    for (_, msg), core in zip(result[outputs['image']], expected):
         assert np.array_equal(np.asarray(msg.data).reshape(240, 320, 3), core.image)
     frozen = {item['index']: item['reason'] for item in report['frozen']}
     assert frozen == sequence.expected_freezes
@@ -82,7 +82,7 @@ def test_ros1_bag_and_compressed_images(tmp_path, sequence):
     result = read_topics(tmp_path / 'out')
     assert report['topic'] == TOPIC + '/compressed'
     assert len(result['/chatter']) == FRAMES
-    stabilized = result['/cam/image_stabilized']
+    stabilized = result['/cam/stabilized/image_raw']
     assert len(stabilized) == FRAMES and stabilized[0][1].encoding == 'bgr8'
     assert stamps(stabilized) == pytest.approx(list(sequence.stamps), abs=1e-6)
 
@@ -97,7 +97,7 @@ def test_corrupt_messages_are_skipped_and_counted(tmp_path, sequence):
     result = read_topics(tmp_path / 'out')
     assert len(result[TOPIC]) == FRAMES
     good = [s for i, s in enumerate(sequence.stamps) if i not in (5, 30)]
-    assert stamps(result['/cam/image_stabilized']) == pytest.approx(good, abs=1e-9)
+    assert stamps(result['/cam/stabilized/image_raw']) == pytest.approx(good, abs=1e-9)
 
 
 def test_bad_choices_are_clear_errors(tmp_path, sequence):
@@ -113,7 +113,7 @@ def test_bad_choices_are_clear_errors(tmp_path, sequence):
     with pytest.raises(ToolError, match='--overwrite'):
         bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'taken')
     bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'taken', overwrite=True)
-    assert len(read_topics(tmp_path / 'taken')['/cam/image_stabilized']) == 3
+    assert len(read_topics(tmp_path / 'taken')['/cam/stabilized/image_raw']) == 3
     with Writer(tmp_path / 'two', version=9) as writer:
         for topic in ('/a/image_raw', '/b/image_raw'):
             writer.add_connection(topic, 'sensor_msgs/msg/Image', typestore=ROS2)
@@ -159,7 +159,7 @@ def test_interrupted_run_leaves_a_valid_bag(tmp_path):
     assert process.wait(timeout=60) == 130, process.stdout.read()
     with Reader(tmp_path / 'out') as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-    assert 0 < counts['/cam/image_stabilized'] < 600
-    assert counts['/cam/image_stabilized'] == counts['/cam/stabilizer/freeze']
-    assert len(read_topics(tmp_path / 'out')['/cam/image_stabilized']) == \
-        counts['/cam/image_stabilized']
+    assert 0 < counts['/cam/stabilized/image_raw'] < 600
+    assert counts['/cam/stabilized/image_raw'] == counts['/cam/stabilizer/freeze']
+    assert len(read_topics(tmp_path / 'out')['/cam/stabilized/image_raw']) == \
+        counts['/cam/stabilized/image_raw']

@@ -77,4 +77,4 @@ def test_real_ros1_bags_are_read_and_copied(name, tmp_path):
         counts = {c.topic: c.msgcount for c in reader.connections}
     info = [topic for topic in counts if topic.endswith('camera_info')]
     assert info and counts[info[0]] >= 1
-    assert counts[report['output_topics']['image_stabilized']] == 1
+    assert counts[report['output_topics']['image']] == 1

@@ -216,7 +216,7 @@ class Outputs:
         self._lock = threading.Lock()
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self._subscriptions = [
-            listener.node.create_subscription(Image, prefix + 'image_stabilized', self._image,
+            listener.node.create_subscription(Image, prefix + 'stabilized/image_raw', self._image,
                                               qos, raw=True),
             listener.node.create_subscription(DiagnosticArray, prefix + 'stabilizer/freeze',
                                               self._freeze, qos)]

@@ -35,10 +35,10 @@ def harness():
 
 
 def depth_10_subscriber(harness: RosHarness) -> List[float]:
-    """Subscribe ``image_stabilized`` as ``ros2 bag record`` does; return the stamps received."""
+    """Subscribe ``stabilized/image_raw`` as ``ros2 bag record`` does; return the stamps."""
     stamps: List[float] = []
     harness.peer.create_subscription(
-        Image, 'image_stabilized',
+        Image, 'stabilized/image_raw',
         lambda msg: stamps.append(conversions.stamp_seconds(msg.header.stamp)),
         QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
     return stamps
@@ -68,7 +68,7 @@ def connected(harness: RosHarness, flush_timeout: float) -> Tuple[StabilizerNode
         parameter_overrides=[Parameter('flush_timeout', value=flush_timeout)]))
     publisher = harness.publisher(Image, 'image_raw')
     assert wait_until(lambda: publisher.get_subscription_count() > 0
-                      and node.count_subscribers('image_stabilized') > 0)
+                      and node.count_subscribers('stabilized/image_raw') > 0)
     return node, publisher
 
 

@@ -66,7 +66,7 @@ def sequence():
 def test_stream_matches_core(harness, sequence):
     """Every frame comes out once, in order, stamped as its source, identical to the core."""
     node = start_node(harness, flush_timeout=0.3)
-    images = harness.record(Image, 'image_stabilized')
+    images = harness.record(Image, 'stabilized/image_raw')
     intentions = harness.record(TransformStamped, 'stabilizer/motion_intention')
     freezes = harness.record(DiagnosticArray, 'stabilizer/freeze')
     publisher = connect(harness, node)
@@ -94,7 +94,7 @@ def test_stream_matches_core(harness, sequence):
 def test_output_is_window_after_frames_late(harness, sequence):
     """Output lags the input by intention.window_after frames until the stream stops."""
     node = start_node(harness, flush_timeout=30.0, **{'intention.window_after': 5})
-    images = harness.record(Image, 'image_stabilized')
+    images = harness.record(Image, 'stabilized/image_raw')
     publisher = connect(harness, node)
     for count, (image, stamp) in enumerate(list(sequence)[:12], start=1):
         publisher.publish(image_message(image, stamp))
@@ -108,7 +108,7 @@ def test_output_is_window_after_frames_late(harness, sequence):
 def test_flush_after_silence(harness, sequence):
     """After flush_timeout without input the held frames come out."""
     node = start_node(harness, flush_timeout=0.5)
-    images = harness.record(Image, 'image_stabilized')
+    images = harness.record(Image, 'stabilized/image_raw')
     publisher = connect(harness, node)
     for image, stamp in list(sequence)[:15]:
         publisher.publish(image_message(image, stamp))
@@ -191,7 +191,7 @@ def _bad_messages(good: np.ndarray) -> Dict[str, Image]:
 def test_bad_input_is_counted_and_good_frames_still_come_out(harness, sequence):
     """Each malformed message is rejected by reason; every good frame comes out."""
     node = start_node(harness, flush_timeout=0.3)
-    images = harness.record(Image, 'image_stabilized')
+    images = harness.record(Image, 'stabilized/image_raw')
     everyone = harness.record(DiagnosticArray, '/diagnostics')
     name = node.get_fully_qualified_name()
 
@@ -224,7 +224,7 @@ def test_bad_input_is_counted_and_good_frames_still_come_out(harness, sequence):
 def test_encodings_keep_their_type(harness, sequence, encoding):
     """Each supported encoding comes out in the same encoding and size."""
     node = start_node(harness, flush_timeout=0.3)
-    images = harness.record(Image, 'image_stabilized')
+    images = harness.record(Image, 'stabilized/image_raw')
     publisher = connect(harness, node)
     for image, stamp in list(sequence)[:6]:
         publisher.publish(image_message(_as_encoding(image, encoding), stamp, encoding))
@@ -244,7 +244,7 @@ def _as_encoding(bgr: np.ndarray, encoding: str) -> np.ndarray:
 def test_resolution_change_and_backwards_stamp_lose_nothing(harness, sequence):
     """A new size or a stamp going back restarts the pipeline; every frame still comes out."""
     node = start_node(harness, flush_timeout=0.3)
-    images = harness.record(Image, 'image_stabilized')
+    images = harness.record(Image, 'stabilized/image_raw')
     publisher = connect(harness, node)
     frames = list(sequence)[:10]
     small = ShakySequence(160, 120, 10, seed=9)

@@ -36,7 +36,7 @@ def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):
             # Long enough that a slow moment of a loaded machine cannot split the stream in
             # two segments, which the bag tool, reading without a clock, never does.
             + [Parameter('flush_timeout', value=2.0)]))
-        images = harness.record(Image, 'image_stabilized')
+        images = harness.record(Image, 'stabilized/image_raw')
         corrections = harness.record(TransformStamped, 'stabilizer/correction')
         publisher = harness.subscribed_publisher(Image, 'image_raw')
         for image, stamp in sequence:
@@ -45,7 +45,7 @@ def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):
         assert node.get_parameter('intention.window_after').value == 7
     finally:
         harness.close()
-    for live, (_, recorded) in zip(images, offline['/cam/image_stabilized']):
+    for live, (_, recorded) in zip(images, offline['/cam/stabilized/image_raw']):
         assert np.array_equal(np.frombuffer(live.data, np.uint8), np.asarray(recorded.data))
     for live, (_, recorded) in zip(corrections, offline['/cam/stabilizer/correction']):
         a, b = live.transform, recorded.transform

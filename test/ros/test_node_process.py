@@ -52,7 +52,7 @@ def test_process_serves_parameters_and_flushes_on_sigint(harness, tmp_path):
                          '--params-file', str(typos), '-p', 'flush_timeout:=30.0',
                          '-p', 'intention.window_afer:=3')
     try:
-        images = harness.record(Image, 'image_stabilized')
+        images = harness.record(Image, 'stabilized/image_raw')
         freezes = harness.record(DiagnosticArray, 'stabilizer/freeze')
         publisher = harness.subscribed_publisher(Image, 'image_raw', timeout=30.0)
         sequence = ShakySequence(320, 240, 30, seed=6)
@@ -128,7 +128,7 @@ def test_decompression_bombs_leave_memory_bounded(harness, bomb, limit):
         extra += ['-p', f'max_image_pixels:={limit}']
     process = start_node(harness, *extra)
     try:
-        images = harness.record(Image, 'image_stabilized')
+        images = harness.record(Image, 'stabilized/image_raw')
         diagnostics = harness.record(DiagnosticArray, '/diagnostics')
         publisher = harness.subscribed_publisher(CompressedImage, 'image_raw/compressed',
                                                  timeout=30.0)
