@@ -12,7 +12,7 @@ import rclpy
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import Image
+from sensor_msgs.msg import CameraInfo, Image
 
 from stabilizer_ros.bridge import conversions
 
@@ -38,6 +38,28 @@ def image_message(image: np.ndarray, stamp: float, encoding: str = 'bgr8',
     msg.header.frame_id = frame_id
     set_stamp(msg.header, stamp)
     msg.data = array.array('B', data.tobytes())
+    return msg
+
+
+def camera_info_message(k: np.ndarray, stamp: float, width: int, height: int,
+                        frame_id: str = 'camera') -> CameraInfo:
+    """
+    Build the CameraInfo of a rectified pinhole camera: ``D`` zero, ``R`` identity, ``P = [K|0]``.
+
+    :param k: 3x3 intrinsics
+    :param stamp: seconds
+    :param width: image width
+    :param height: image height
+    :param frame_id: header frame
+    :return: the message
+    """
+    msg = CameraInfo(width=width, height=height, distortion_model='plumb_bob')
+    msg.header.frame_id = frame_id
+    set_stamp(msg.header, stamp)
+    msg.d = [0.0] * 5
+    msg.k = np.asarray(k, dtype=np.float64).ravel()
+    msg.r = np.eye(3).ravel()
+    msg.p = np.hstack((k, np.zeros((3, 1)))).ravel()
     return msg
 
 

@@ -7,11 +7,12 @@ offline outputs mean the same thing field for field.
 """
 
 from dataclasses import dataclass
-from typing import Any, Callable, Dict
+from typing import Any, Callable, Dict, Optional
 
 import numpy as np
 
 from . import conversions
+from .camera_info import stabilized_calibration
 from ..core import image_center, Motion, StabilizedFrame
 
 MOTION_TOPICS = ('motion_intention', 'motion_measured', 'correction')
@@ -32,12 +33,13 @@ class MessageClasses:
     diagnostic_array: Any
     diagnostic_status: Any
     key_value: Any
+    camera_info: Any
     image_data: Callable[[np.ndarray], Any]
 
 
 def frame_messages(frame: StabilizedFrame, header: Any, encoding: str,
                    classes: MessageClasses, name: str, frozen_run: int,
-                   frozen_total: int) -> Dict[str, Any]:
+                   frozen_total: int, camera: Optional[Any] = None) -> Dict[str, Any]:
     """
     Build every output message of one frame, stamped with its source header.
 
@@ -48,7 +50,9 @@ def frame_messages(frame: StabilizedFrame, header: Any, encoding: str,
     :param name: the freeze status name prefix (the node's name)
     :param frozen_run: length of the frozen run this frame ends (0 when kept)
     :param frozen_total: frames frozen so far, this one included
-    :return: messages keyed ``image``, the :data:`MOTION_TOPICS` and ``freeze``
+    :param camera: the camera's ``camera_info`` for this frame, or None
+    :return: messages keyed ``image``, the :data:`MOTION_TOPICS`, ``freeze`` and, with a
+        ``camera``, ``camera_info``
     """
     height, width, step, data = conversions.array_to_image_fields(frame.image, encoding)
     messages = {'image': classes.image(
@@ -65,7 +69,19 @@ def frame_messages(frame: StabilizedFrame, header: Any, encoding: str,
         values=[classes.key_value(key=key, value=value) for key, value in
                 conversions.freeze_values(frame, frozen_run, frozen_total)])
     messages['freeze'] = classes.diagnostic_array(header=header, status=[status])
+    if camera is not None:
+        messages['camera_info'] = _camera_info(header, camera, frame.warp, classes)
     return messages
+
+
+def _camera_info(header: Any, camera: Any, warp: np.ndarray, classes: MessageClasses) -> Any:
+    """Return the stabilized image's camera_info: the camera's, moved by the warp."""
+    calibration = stabilized_calibration(camera, warp)
+    return classes.camera_info(
+        header=header, height=camera.height, width=camera.width,
+        distortion_model=camera.distortion_model, d=camera.d,
+        k=calibration.k.ravel(), r=calibration.r.ravel(), p=calibration.p.ravel(),
+        binning_x=camera.binning_x, binning_y=camera.binning_y, roi=camera.roi)
 
 
 def _transform(header: Any, topic: str, motion: Motion, classes: MessageClasses) -> Any:

@@ -24,6 +24,7 @@ from rosbags.typesys import get_typestore, Stores
 
 from .progress import Progress
 from .run import OfflineRun, run_tool
+from ..bridge.camera_info import CameraInfoBuffer, sibling_camera_info
 from ..bridge.conversions import BadImage, RejectReason
 from ..bridge.messages import frame_messages, IMAGE_TOPIC, MessageClasses, MOTION_TOPICS
 from ..bridge.settings import NODE_NAME, Settings
@@ -41,25 +42,29 @@ ROSBAGS_CLASSES = MessageClasses(
     quaternion=_T['geometry_msgs/msg/Quaternion'],
     diagnostic_array=_T['diagnostic_msgs/msg/DiagnosticArray'],
     diagnostic_status=_T['diagnostic_msgs/msg/DiagnosticStatus'],
-    key_value=_T['diagnostic_msgs/msg/KeyValue'], image_data=np.array)
-OUTPUT_TYPES = {'image': 'sensor_msgs/msg/Image',
+    key_value=_T['diagnostic_msgs/msg/KeyValue'], camera_info=_T['sensor_msgs/msg/CameraInfo'],
+    image_data=np.array)
+CAMERA_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
+OUTPUT_TYPES = {'image': 'sensor_msgs/msg/Image', 'camera_info': CAMERA_INFO_TYPE,
                 **dict.fromkeys(MOTION_TOPICS, 'geometry_msgs/msg/TransformStamped'),
                 'freeze': 'diagnostic_msgs/msg/DiagnosticArray'}
 
 
-def output_topics(image_topic: str) -> Dict[str, str]:
+def output_topics(image_topic: str, camera_info: bool = False) -> Dict[str, str]:
     """
     Name the output topics next to the image topic's namespace, as the node's would be.
 
     :param image_topic: e.g. ``/camera/image_raw`` (or ``/camera/image_raw/compressed``)
+    :param camera_info: whether the camera's camera_info is there to be stabilized too
     :return: e.g. ``{'image': '/camera/stabilized/image_raw',
-        'freeze': '/camera/stabilizer/freeze', ...}``
+        'camera_info': '/camera/stabilized/camera_info', 'freeze': '/camera/stabilizer/freeze',
+        ...}``
     """
-    base = image_topic[:-len('/compressed')] if image_topic.endswith('/compressed') \
-        else image_topic
-    namespace = base.rsplit('/', 1)[0]
-    return {key: f'{namespace}/{IMAGE_TOPIC}' if key == 'image'
-            else f'{namespace}/{NODE_NAME}/{key}' for key in OUTPUT_TYPES}
+    namespace = sibling_camera_info(image_topic).rsplit('/', 1)[0]
+    image = f'{namespace}/{IMAGE_TOPIC}'
+    names = {'image': image, 'camera_info': sibling_camera_info(image)}
+    return {key: names.get(key, f'{namespace}/{NODE_NAME}/{key}') for key in OUTPUT_TYPES
+            if camera_info or key != 'camera_info'}
 
 
 def pick_topic(connections: Sequence[Any], topic: Optional[str]) -> Tuple[str, str]:
@@ -109,16 +114,22 @@ class BagStabilizer:
         self._stream = ImageStream(self.run, msgtype.endswith('CompressedImage'),
                                    settings.node.max_image_pixels)
         self.rejected: Counter = Counter()
+        self._warned: set = set()
         self.stop_requested = False
         self._copies = {}
         for connection in reader.connections:
             if connection.topic not in self._copies:
                 self._copies[connection.topic] = _copy_connection(writer, connection)
-        taken = set(self._copies) & set(output_topics(topic).values())
+        self._camera_info_topic = sibling_camera_info(topic)
+        self.cameras = CameraInfoBuffer()
+        has_camera_info = any(c.topic == self._camera_info_topic and c.msgtype == CAMERA_INFO_TYPE
+                              for c in reader.connections)
+        self.output_topics = output_topics(topic, has_camera_info)
+        taken = set(self._copies) & set(self.output_topics.values())
         if taken:
             raise ToolError(f'the bag already has {", ".join(sorted(taken))}')
         self._outputs = {key: writer.add_connection(name, OUTPUT_TYPES[key], typestore=TYPESTORE)
-                         for key, name in output_topics(topic).items()}
+                         for key, name in self.output_topics.items()}
 
     def process(self, progress: Progress) -> None:
         """
@@ -135,6 +146,8 @@ class BagStabilizer:
                 self._stabilize(raw, timestamp)
                 done += 1
                 progress.update(done)
+            elif connection.topic == self._camera_info_topic:
+                self._keep_camera_info(raw)
 
     def finish(self) -> None:
         """Flush the frames still held and write them."""
@@ -153,6 +166,18 @@ class BagStabilizer:
             return
         self._write(frames)
 
+    def _keep_camera_info(self, raw: bytes) -> None:
+        try:
+            self.cameras.add(TYPESTORE.deserialize_cdr(raw, CAMERA_INFO_TYPE))
+        except Exception as error:  # noqa: B902, any decoding failure means a corrupt message
+            self._warn_once('corrupt_camera_info', f'skipped a corrupt message on '
+                            f'{self._camera_info_topic}: {error}')
+
+    def _warn_once(self, kind: str, text: str) -> None:
+        if kind not in self._warned:
+            self._warned.add(kind)
+            print(f'warning: {text}; further ones are not reported', file=sys.stderr)
+
     def _reject(self, reason: str, detail: str) -> None:
         if not self.rejected[reason]:
             print(f'warning: skipped a frame on {self._topic} ({reason}): {detail}; further '
@@ -161,8 +186,12 @@ class BagStabilizer:
 
     def _write(self, frames: List[StreamFrame]) -> None:
         for item in frames:
+            image = item.frame.image
+            camera = self.cameras.for_frame(item.frame.stamp, image.shape[1], image.shape[0])
+            if self.cameras.problem:
+                self._warn_once('camera_info', self.cameras.problem)
             messages = frame_messages(item.frame, item.header, item.encoding, ROSBAGS_CLASSES,
-                                      NODE_NAME, item.frozen_run, item.frozen_total)
+                                      NODE_NAME, item.frozen_run, item.frozen_total, camera)
             for key, msg in messages.items():
                 self._writer.write(self._outputs[key], item.extra,
                                    TYPESTORE.serialize_cdr(msg, OUTPUT_TYPES[key]))
@@ -240,7 +269,8 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
                     side.close()
     report = job.run.report(job.rejected, job.stop_requested)
     report.update(source=f'{source} {chosen}', topic=chosen,
-                  output_topics=output_topics(chosen))
+                  output_topics=job.output_topics,
+                  camera_info_mismatched=job.cameras.mismatched)
     return report
 
 

@@ -10,7 +10,7 @@ counted.
 import array
 import threading
 import time
-from typing import Any, List, Optional
+from typing import Any, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
@@ -21,11 +21,12 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from sensor_msgs.msg import CompressedImage, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from .intake import Intake, RateLimitedLog
 from .parameters import descriptor
 from ..bridge import conversions
+from ..bridge.camera_info import CameraInfoBuffer, sibling_camera_info
 from ..bridge.messages import frame_messages, IMAGE_TOPIC, MessageClasses, MOTION_TOPICS
 from ..bridge.pacing import Pacer
 from ..bridge.settings import all_specs, NODE_NAME, Settings
@@ -49,14 +50,19 @@ def _image_data(data: np.ndarray) -> array.array:
     return buffer
 
 
+def _size(image: np.ndarray) -> Tuple[int, int]:
+    return image.shape[1], image.shape[0]
+
+
 RCLPY_CLASSES = MessageClasses(
     image=Image, transform_stamped=TransformStamped, transform=Transform, vector3=Vector3,
     quaternion=Quaternion, diagnostic_array=DiagnosticArray,
-    diagnostic_status=DiagnosticStatus, key_value=KeyValue, image_data=_image_data)
+    diagnostic_status=DiagnosticStatus, key_value=KeyValue, camera_info=CameraInfo,
+    image_data=_image_data)
 
 
 class StabilizerNode(Node):
-    """Subscribe ``image_raw``, publish ``stabilized/image_raw``, motion and freeze topics."""
+    """Subscribe ``image_raw`` and ``camera_info``; publish the stabilized camera and motions."""
 
     def __init__(self, **kwargs: Any) -> None:
         """
@@ -80,6 +86,13 @@ class StabilizerNode(Node):
         self._input_type = CompressedImage if compressed else Image
         self._input_topic = self.resolve_topic_name(self._input_name)
         self._input = None
+        self._cameras = CameraInfoBuffer()  # under the intake's lock
+        self._camera_info_topic = sibling_camera_info(self._input_topic)
+        # Best effort reads a reliable or a best-effort publisher; a lost calibration is no loss.
+        self._camera_info_sub = self.create_subscription(
+            CameraInfo, self._camera_info_topic, self._on_camera_info,
+            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.BEST_EFFORT))
         self._waiting_logged: Optional[float] = None
         # Steady timers: with use_sim_time and no /clock yet, ROS-time timers would never fire.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -125,6 +138,10 @@ class StabilizerNode(Node):
         overrides = QoSOverridingOptions.with_default_policies()
         self._image_pub = self.create_publisher(Image, IMAGE_TOPIC, qos,
                                                 qos_overriding_options=overrides)
+        # image_transport's sibling of the image topic as remapped, as a CameraPublisher names it.
+        self._camera_info_pub = self.create_publisher(
+            CameraInfo, sibling_camera_info(self.resolve_topic_name(IMAGE_TOPIC)), qos,
+            qos_overriding_options=overrides)
         self._motion_pubs = {
             name: self.create_publisher(TransformStamped, '~/' + name, small,
                                         qos_overriding_options=overrides)
@@ -190,6 +207,10 @@ class StabilizerNode(Node):
         return settings
 
     # -- input ----------------------------------------------------------------------------
+
+    def _on_camera_info(self, msg: Any) -> None:
+        with self._intake.lock:
+            self._cameras.add(msg)
 
     def _on_image(self, msg: Any) -> None:
         if self._intake.put(msg):
@@ -285,9 +306,15 @@ class StabilizerNode(Node):
         with self._intake.lock:
             self._intake.frames_out += 1
             self._intake.frozen = item.frozen_total
+            mismatched = self._cameras.mismatched
+            camera = self._cameras.for_frame(item.frame.stamp, *_size(item.frame.image))
+            if self._cameras.mismatched > mismatched:
+                self._log.warning('camera_info', self._cameras.problem)
         messages = frame_messages(item.frame, item.header, item.encoding, RCLPY_CLASSES,
-                                  self.get_name(), item.frozen_run, item.frozen_total)
+                                  self.get_name(), item.frozen_run, item.frozen_total, camera)
         self._image_pub.publish(messages['image'])
+        if camera is not None:
+            self._camera_info_pub.publish(messages['camera_info'])
         for topic in MOTION_TOPICS:
             self._motion_pubs[topic].publish(messages[topic])
         self._freeze_pub.publish(messages['freeze'])
@@ -316,6 +343,9 @@ class StabilizerNode(Node):
             problems = stats.dropped + sum(stats.rejected.values())
             stats.reported = (stats.frames_in, stats.frames_out, now)
         values['input_topic'] = self._input_topic
+        values['camera_info_topic'] = self._camera_info_topic
+        with stats.lock:
+            values['camera_info_mismatched'] = str(self._cameras.mismatched)
         waiting = self._input is None
         message = ('frames dropped or rejected' if problems
                    else f'waiting for input on {self._input_topic}' if waiting else 'ok')
@@ -345,6 +375,6 @@ class StabilizerNode(Node):
             self.get_logger().error(f'the worker did not finish within {_JOIN_TIMEOUT:.0f} s; '
                                     'frames it still held are lost')
         acked = [publisher.wait_for_all_acked(Duration(seconds=timeout))
-                 for publisher in [self._image_pub, self._freeze_pub,
+                 for publisher in [self._image_pub, self._camera_info_pub, self._freeze_pub,
                                    *self._motion_pubs.values()]]
         return all(acked)

@@ -64,6 +64,26 @@ def test_round_trip_keeps_every_topic_and_adds_the_outputs(tmp_path, sequence, s
 
 
 @pytest.mark.slow
+def test_camera_info_is_stabilized_with_each_frame(tmp_path, sequence):
+    """With the camera's camera_info in the bag, each frame gets one with P' = A·P."""
+    k = np.array([[280.0, 0.0, 160.0], [0.0, 280.0, 120.0], [0.0, 0.0, 1.0]])
+    write_ros2_bag(tmp_path / 'in', sequence, camera_k=k)
+    report = bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'out')
+    assert report['output_topics']['camera_info'] == '/cam/stabilized/camera_info'
+    assert report['camera_info_mismatched'] == 0
+    result = read_topics(tmp_path / 'out')
+    infos = result['/cam/stabilized/camera_info']
+    assert stamps(infos) == pytest.approx(list(sequence.stamps), abs=1e-9)
+    stabilizer = Stabilizer(StabilizerConfig())
+    expected = [o for image, stamp in sequence for o in stabilizer.push(image, stamp)]
+    expected += stabilizer.flush()
+    p = np.hstack((k, np.zeros((3, 1))))
+    for (_, info), core in zip(infos, expected):
+        warp = np.vstack((core.warp, [0.0, 0.0, 1.0]))
+        assert np.abs(info.p.reshape(3, 4) - warp @ p).max() < 1e-9
+    assert 'camera_info' not in bag_tool.output_topics(TOPIC)
+
+
 def test_ros1_bag_and_compressed_images(tmp_path, sequence):
     """A ROS 1 bag of CompressedImage is converted, decoded, stabilized and copied."""
     path = tmp_path / 'flight.bag'

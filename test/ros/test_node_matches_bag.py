@@ -5,8 +5,8 @@ from geometry_msgs.msg import TransformStamped
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rostools import image_message, RosHarness, wait_until
-from sensor_msgs.msg import Image
+from rostools import camera_info_message, image_message, RosHarness, wait_until
+from sensor_msgs.msg import CameraInfo, Image
 from stabilizer_ros.bridge.settings import Settings
 from stabilizer_ros.core import Motion
 from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
@@ -18,12 +18,13 @@ pytestmark = pytest.mark.ros
 
 @pytest.mark.slow
 def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):
-    """Same parameters, same frames: identical images, intentions and corrections."""
+    """Same parameters, same frames: identical images, corrections and camera_info."""
     sequence = ShakySequence(320, 240, 36, seed=12,
                              bursts=[FreezeBurst(10, 3, Motion(tx=0.13 * 320))])
     values = {'freeze.max_rotation': 0.05, 'intention.window_after': 7,
               'compensation.border': 'reflect'}
-    write_ros2_bag(tmp_path / 'in', sequence)
+    k = np.array([[290.0, 0.0, 161.0], [0.0, 295.0, 118.0], [0.0, 0.0, 1.0]])
+    write_ros2_bag(tmp_path / 'in', sequence, camera_k=k)
     bag_tool.stabilize_bag(tmp_path / 'in', tmp_path / 'out', TOPIC,
                            Settings().with_values(values))
     offline = read_topics(tmp_path / 'out')
@@ -38,10 +39,13 @@ def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):
             + [Parameter('flush_timeout', value=2.0)]))
         images = harness.record(Image, 'stabilized/image_raw')
         corrections = harness.record(TransformStamped, 'stabilizer/correction')
+        infos = harness.record(CameraInfo, 'stabilized/camera_info')
+        info_publisher = harness.subscribed_publisher(CameraInfo, 'camera_info')
         publisher = harness.subscribed_publisher(Image, 'image_raw')
         for image, stamp in sequence:
             publisher.publish(image_message(image, stamp, frame_id='cam'))
-        assert wait_until(lambda: len(images) == 36 and len(corrections) == 36)
+            info_publisher.publish(camera_info_message(k, stamp, 320, 240, frame_id='cam'))
+        assert wait_until(lambda: len(images) == len(corrections) == len(infos) == 36)
         assert node.get_parameter('intention.window_after').value == 7
     finally:
         harness.close()
@@ -52,3 +56,10 @@ def test_node_and_bag_tool_agree_frame_for_frame(tmp_path):
         assert (a.translation.x, a.translation.y, a.translation.z, a.rotation.z) == \
             pytest.approx((b.translation.x, b.translation.y, b.translation.z, b.rotation.z),
                           abs=1e-12)
+    recorded_infos = offline['/cam/stabilized/camera_info']
+    assert len(recorded_infos) == 36
+    for live, (_, recorded) in zip(infos, recorded_infos):
+        assert live.header.stamp.sec == recorded.header.stamp.sec
+        assert live.header.stamp.nanosec == recorded.header.stamp.nanosec
+        assert np.abs(np.asarray(live.p) - recorded.p).max() < 1e-12
+        assert np.abs(np.asarray(live.k) - recorded.k).max() < 1e-12
