@@ -50,3 +50,9 @@ stabilizer:
     max_image_pixels: 40000000
     # Frames waiting for processing; beyond it the oldest is dropped and counted [1, 1000] (read-only: needs a restart)
     queue_size: 60
+    # Encoding of stabilized/image_raw/compressed, published only while subscribed (jpeg | png)
+    compressed_format: jpeg
+    # JPEG quality of the compressed output (higher is better and larger) [1, 100]
+    compressed_jpeg_quality: 95
+    # PNG compression level of the compressed output (higher is smaller and slower) [0, 9]
+    compressed_png_level: 3

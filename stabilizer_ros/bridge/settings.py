@@ -36,6 +36,14 @@ class NodeConfig(Validated):
                                    high=1_000_000_000)
     queue_size: int = option(60, 'Frames waiting for processing; beyond it the oldest is '
                              'dropped and counted', low=1, high=1000, read_only=True)
+    # Named after compressed_image_transport's format, jpeg_quality and png_level (same
+    # defaults and ranges), prefixed: the node's settings are flat.
+    compressed_format: str = option('jpeg', 'Encoding of stabilized/image_raw/compressed, '
+                                    'published only while subscribed', choices=('jpeg', 'png'))
+    compressed_jpeg_quality: int = option(95, 'JPEG quality of the compressed output (higher '
+                                          'is better and larger)', low=1, high=100)
+    compressed_png_level: int = option(3, 'PNG compression level of the compressed output '
+                                       '(higher is smaller and slower)', low=0, high=9)
 
 
 def all_specs() -> Dict[str, ParameterSpec]:
