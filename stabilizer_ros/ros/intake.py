@@ -56,6 +56,8 @@ class Intake:
         self.frozen = 0
         self.dropped = 0
         self.rejected: Counter = Counter()
+        self.compressed = 0
+        self.compression_failed = 0
         self.segment_breaks: Dict[str, int] = {}
         self.processing: Deque[float] = deque(maxlen=_TIMING_SAMPLES)
         self.reported = (0, 0, time.monotonic())

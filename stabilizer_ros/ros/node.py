@@ -26,6 +26,7 @@ from sensor_msgs.msg import CompressedImage, Image
 from .intake import Intake, RateLimitedLog
 from .parameters import descriptor
 from ..bridge import conversions
+from ..bridge.compression import compressed_message, CompressionError, TRANSPORT
 from ..bridge.messages import frame_messages, IMAGE_TOPIC, MessageClasses, MOTION_TOPICS
 from ..bridge.pacing import Pacer
 from ..bridge.settings import all_specs, NODE_NAME, Settings
@@ -131,7 +132,15 @@ class StabilizerNode(Node):
             for name in MOTION_TOPICS}
         self._freeze_pub = self.create_publisher(DiagnosticArray, '~/freeze', small,
                                                  qos_overriding_options=overrides)
+        self._compressed_pub = self._create_compressed_publisher(qos, overrides)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+    def _create_compressed_publisher(self, qos: QoSProfile,
+                                     overrides: QoSOverridingOptions) -> Any:
+        """Publish the image_transport sibling, which a remap of the image topic moves too."""
+        topic = f'{self.resolve_topic_name(IMAGE_TOPIC)}/{TRANSPORT}'
+        return self.create_publisher(CompressedImage, topic, qos,
+                                     qos_overriding_options=overrides)
 
     def _connect_input(self) -> None:
         """Subscribe once a publisher is seen, with its reliability (as image_pipeline does)."""
@@ -288,9 +297,27 @@ class StabilizerNode(Node):
         messages = frame_messages(item.frame, item.header, item.encoding, RCLPY_CLASSES,
                                   self.get_name(), item.frozen_run, item.frozen_total)
         self._image_pub.publish(messages['image'])
+        self._publish_compressed(item)
         for topic in MOTION_TOPICS:
             self._motion_pubs[topic].publish(messages[topic])
         self._freeze_pub.publish(messages['freeze'])
+
+    def _publish_compressed(self, item: StreamFrame) -> None:
+        """Encode and publish the compressed image, only while someone subscribes to it."""
+        if not self._compressed_pub.get_subscription_count():
+            return
+        try:
+            msg = compressed_message(item.frame.image, item.encoding, item.header,
+                                     self._settings.node, CompressedImage, _image_data)
+        except CompressionError as error:
+            with self._intake.lock:
+                self._intake.compression_failed += 1
+            self._log.warning('compression', f'published a frame without its compressed '
+                              f'image: {error}')
+            return
+        self._compressed_pub.publish(msg)
+        with self._intake.lock:
+            self._intake.compressed += 1
 
     def _publish_diagnostics(self) -> None:
         stats = self._intake
@@ -308,6 +335,8 @@ class StabilizerNode(Node):
                 'frames_in': str(stats.frames_in), 'frames_out': str(stats.frames_out),
                 'frames_frozen': str(stats.frozen), 'frames_dropped': str(stats.dropped),
                 'frames_rejected': str(sum(stats.rejected.values())),
+                'frames_compressed': str(stats.compressed),
+                'compression_failed': str(stats.compression_failed),
             }
             values.update({f'rejected.{reason}': str(count)
                            for reason, count in sorted(stats.rejected.items())})
@@ -345,6 +374,6 @@ class StabilizerNode(Node):
             self.get_logger().error(f'the worker did not finish within {_JOIN_TIMEOUT:.0f} s; '
                                     'frames it still held are lost')
         acked = [publisher.wait_for_all_acked(Duration(seconds=timeout))
-                 for publisher in [self._image_pub, self._freeze_pub,
+                 for publisher in [self._image_pub, self._freeze_pub, self._compressed_pub,
                                    *self._motion_pubs.values()]]
         return all(acked)
