@@ -24,6 +24,7 @@ from rosbags.typesys import get_typestore, Stores
 
 from .progress import Progress
 from .run import OfflineRun, run_tool
+from ..bridge.compression import compressed_message, CompressionError, TRANSPORT
 from ..bridge.conversions import BadImage, RejectReason
 from ..bridge.messages import frame_messages, IMAGE_TOPIC, MessageClasses, MOTION_TOPICS
 from ..bridge.settings import NODE_NAME, Settings
@@ -42,6 +43,7 @@ ROSBAGS_CLASSES = MessageClasses(
     diagnostic_array=_T['diagnostic_msgs/msg/DiagnosticArray'],
     diagnostic_status=_T['diagnostic_msgs/msg/DiagnosticStatus'],
     key_value=_T['diagnostic_msgs/msg/KeyValue'], image_data=np.array)
+COMPRESSED_TYPE = 'sensor_msgs/msg/CompressedImage'
 OUTPUT_TYPES = {'image': 'sensor_msgs/msg/Image',
                 **dict.fromkeys(MOTION_TOPICS, 'geometry_msgs/msg/TransformStamped'),
                 'freeze': 'diagnostic_msgs/msg/DiagnosticArray'}
@@ -60,6 +62,16 @@ def output_topics(image_topic: str) -> Dict[str, str]:
     namespace = base.rsplit('/', 1)[0]
     return {key: f'{namespace}/{IMAGE_TOPIC}' if key == 'image'
             else f'{namespace}/{NODE_NAME}/{key}' for key in OUTPUT_TYPES}
+
+
+def compressed_topic(image_topic: str) -> str:
+    """
+    Name the compressed output topic: the image_transport sibling of the stabilized image.
+
+    :param image_topic: the input image topic
+    :return: e.g. ``/camera/stabilized/image_raw/compressed``
+    """
+    return f'{output_topics(image_topic)["image"]}/{TRANSPORT}'
 
 
 def pick_topic(connections: Sequence[Any], topic: Optional[str]) -> Tuple[str, str]:
@@ -91,7 +103,8 @@ class BagStabilizer:
     """Copy a ROS 2 bag to a new one, adding the stabilizer's topics for one image topic."""
 
     def __init__(self, reader: Reader, writer: Writer, topic: str, msgtype: str,
-                 settings: Settings, video: Optional[SideBySide]) -> None:
+                 settings: Settings, video: Optional[SideBySide],
+                 compressed: bool = False) -> None:
         """
         Register the output connections.
 
@@ -101,6 +114,7 @@ class BagStabilizer:
         :param msgtype: its message type
         :param settings: the stabilizer settings
         :param video: side-by-side writer, or None
+        :param compressed: also write the compressed image topic
         """
         self._reader, self._writer = reader, writer
         self._topic, self._msgtype = topic, msgtype
@@ -114,11 +128,13 @@ class BagStabilizer:
         for connection in reader.connections:
             if connection.topic not in self._copies:
                 self._copies[connection.topic] = _copy_connection(writer, connection)
-        taken = set(self._copies) & set(output_topics(topic).values())
+        written = list(output_topics(topic).values()) + [compressed_topic(topic)] * compressed
+        taken = set(self._copies) & set(written)
         if taken:
             raise ToolError(f'the bag already has {", ".join(sorted(taken))}')
         self._outputs = {key: writer.add_connection(name, OUTPUT_TYPES[key], typestore=TYPESTORE)
                          for key, name in output_topics(topic).items()}
+        self.compression = _Compression(writer, topic, settings) if compressed else None
 
     def process(self, progress: Progress) -> None:
         """
@@ -166,8 +182,35 @@ class BagStabilizer:
             for key, msg in messages.items():
                 self._writer.write(self._outputs[key], item.extra,
                                    TYPESTORE.serialize_cdr(msg, OUTPUT_TYPES[key]))
+            if self.compression is not None:
+                self.compression.write(item)
             if self._video is not None:
                 self._video.write(item.original, item.frame.image)
+
+
+class _Compression:
+    """Write the compressed image topic, encoded as the node's (same settings, same code)."""
+
+    def __init__(self, writer: Writer, topic: str, settings: Settings) -> None:
+        self._writer, self._config = writer, settings.node
+        self._connection = writer.add_connection(compressed_topic(topic), COMPRESSED_TYPE,
+                                                 typestore=TYPESTORE)
+        self.written = 0
+        self.failed = 0
+
+    def write(self, item: StreamFrame) -> None:
+        try:
+            msg = compressed_message(item.frame.image, item.encoding, item.header, self._config,
+                                     _T[COMPRESSED_TYPE], np.array)
+        except CompressionError as error:
+            if not self.failed:
+                print(f'warning: {error}; the frame is written without its compressed image '
+                      '(further ones are counted in the summary)', file=sys.stderr)
+            self.failed += 1
+            return
+        self._writer.write(self._connection, item.extra,
+                           TYPESTORE.serialize_cdr(msg, COMPRESSED_TYPE))
+        self.written += 1
 
 
 def _copy_connection(writer: Writer, connection: Any) -> Any:
@@ -185,7 +228,7 @@ def _copy_connection(writer: Writer, connection: Any) -> Any:
 def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
                   settings: Optional[Settings] = None, storage: str = 'sqlite3',
                   video: Optional[Path] = None, overwrite: bool = False,
-                  progress_stream: Any = sys.stderr) -> Dict[str, Any]:
+                  progress_stream: Any = sys.stderr, compressed: bool = False) -> Dict[str, Any]:
     """
     Stabilize one image topic of a bag into a new ROS 2 bag.
 
@@ -197,6 +240,7 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
     :param video: side-by-side video to write, or None
     :param overwrite: replace an existing destination
     :param progress_stream: where the progress bar goes (shown only on a terminal)
+    :param compressed: also write the compressed image topic (``<image>/compressed``)
     :return: the report (see :meth:`stabilizer_ros.offline.run.OfflineRun.report`)
     :raises ToolError: on a missing input or one that is not a bag, an output that is, holds
         or lies in the input, an existing output, or a bad topic choice
@@ -229,7 +273,7 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
             writer.open()
             try:
                 job = BagStabilizer(reader, writer, chosen, msgtype,
-                                    settings or Settings(), side)
+                                    settings or Settings(), side, compressed)
                 with _stop_on_sigint(job):
                     job.process(progress)
                 job.finish()
@@ -241,7 +285,16 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
     report = job.run.report(job.rejected, job.stop_requested)
     report.update(source=f'{source} {chosen}', topic=chosen,
                   output_topics=output_topics(chosen))
+    _report_compression(report, job, chosen)
     return report
+
+
+def _report_compression(report: Dict[str, Any], job: BagStabilizer, topic: str) -> None:
+    """Add the compressed topic and its counts to the report, when it was written."""
+    if job.compression is not None:
+        report['output_topics']['compressed'] = compressed_topic(topic)
+        report.update(frames_compressed=job.compression.written,
+                      compression_failed=job.compression.failed)
 
 
 def _frame_rate(reader: Reader, topic: str, samples: int = 60) -> float:
@@ -327,6 +380,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--plot', type=Path, help='write the trajectory PNG here')
     parser.add_argument('--video', type=Path, help='write original | stabilized video here')
     parser.add_argument('--overwrite', action='store_true', help='replace an existing output')
+    parser.add_argument('--compressed', action='store_true',
+                        help='also write <stabilized image>/compressed (CompressedImage, '
+                        'encoded by the parameters compressed_format, compressed_jpeg_quality '
+                        'and compressed_png_level)')
     parser.add_argument('--max-image-pixels', type=int_type(256), metavar='N',
                         help='refuse images of more pixels, before decoding (default: the '
                         'parameter max_image_pixels, 40000000)')
@@ -339,7 +396,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         'stabilize_bag', lambda settings: stabilize_bag(
             args.input, args.output, args.topic, settings.with_values(limit), args.storage,
             args.video,
-            args.overwrite), args.params_file, args.report, args.plot,
+            args.overwrite, compressed=args.compressed), args.params_file, args.report, args.plot,
         lambda report: f'{args.input} {report["topic"]} -> {args.output}')
 
 
