@@ -8,6 +8,10 @@ from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
+from stabilizer_ros.bridge.settings import all_specs
+
+# The compressed output's parameters (defaults from their specs), as launch arguments.
+COMPRESSED = ('compressed_format', 'compressed_jpeg_quality', 'compressed_png_level')
 
 
 def generate_launch_description() -> LaunchDescription:
@@ -33,14 +37,39 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('input_compressed', default_value='false',
                               description='Subscribe <input>/compressed instead of <input>'),
     ]
+    arguments += compressed_arguments()
     # Given after the parameters file, so they override it.
     switches = {name: ParameterValue(LaunchConfiguration(name), value_type=bool)
                 for name in ('use_sim_time', 'input_compressed')}
     node = Node(
         package='stabilizer_ros', executable='stabilizer_node', name='stabilizer',
         namespace=LaunchConfiguration('namespace'), output='screen',
-        parameters=[LaunchConfiguration('params_file'), switches],
+        parameters=[LaunchConfiguration('params_file'), switches, compressed_values()],
         remappings=[('image_raw', LaunchConfiguration('input')),
                     ('image_raw/compressed', [LaunchConfiguration('input'), '/compressed']),
                     ('stabilized/image_raw', LaunchConfiguration('output'))])
     return LaunchDescription(arguments + [node])
+
+
+def compressed_arguments() -> list:
+    """
+    Declare the compressed output's parameters as launch arguments, defaulting as the node.
+
+    :return: the argument declarations
+    """
+    specs = all_specs()
+    return [DeclareLaunchArgument(name, default_value=str(specs[name].default),
+                                  description=f'{specs[name].description} (overrides the '
+                                  'parameters file)')
+            for name in COMPRESSED]
+
+
+def compressed_values() -> dict:
+    """
+    Give the node the compressed output's launch arguments, typed as its parameters.
+
+    :return: parameter names to typed launch configurations
+    """
+    specs = all_specs()
+    return {name: ParameterValue(LaunchConfiguration(name), value_type=specs[name].type)
+            for name in COMPRESSED}
