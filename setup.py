@@ -40,6 +40,7 @@ setup(
             'stabilizer_node = stabilizer_ros.ros.stabilizer_node:main',
             'stabilizer_node_benchmark = stabilizer_ros.bench.node_benchmark:main',
             'stabilizer_soak = stabilizer_ros.bench.soak:main',
+            'stabilizer_topic_benchmark = stabilizer_ros.bench.topic_benchmark:main',
             'stabilize_bag = stabilizer_ros.offline.stabilize_bag:main',
             'stabilize_video = stabilizer_ros.offline.stabilize_video:main',
             'stabilizer_evaluate = stabilizer_ros.evaluation.evaluate:main',

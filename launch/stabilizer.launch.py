@@ -41,7 +41,7 @@ def generate_launch_description() -> LaunchDescription:
     ]
     arguments += [DeclareLaunchArgument(
         name, default_value='',
-        description=f'{specs[name].description} (default: the parameters file\'s value)')
+        description=f'{specs[name].description} (default: the value in the parameters file)')
         for name in OPTIONAL_PARAMETERS]
     return LaunchDescription(arguments + [OpaqueFunction(function=_stabilizer_node)])
 

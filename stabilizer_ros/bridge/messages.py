@@ -70,12 +70,21 @@ def frame_messages(frame: StabilizedFrame, header: Any, encoding: str,
                 conversions.freeze_values(frame, frozen_run, frozen_total)])
     messages['freeze'] = classes.diagnostic_array(header=header, status=[status])
     if camera is not None:
-        messages['camera_info'] = _camera_info(header, camera, frame.warp, classes)
+        messages['camera_info'] = camera_info_message(header, camera, frame.warp, classes)
     return messages
 
 
-def _camera_info(header: Any, camera: Any, warp: np.ndarray, classes: MessageClasses) -> Any:
-    """Return the stabilized image's camera_info: the camera's, moved by the warp."""
+def camera_info_message(header: Any, camera: Any, warp: np.ndarray,
+                        classes: MessageClasses) -> Any:
+    """
+    Return the stabilized image's camera_info: the camera's, moved by the frame's warp.
+
+    :param header: the frame's header
+    :param camera: the camera's ``camera_info``
+    :param warp: the frame's 2x3 ``output_from_input`` pixel matrix
+    :param classes: the message classes to fill
+    :return: the ``sensor_msgs/CameraInfo``
+    """
     calibration = stabilized_calibration(camera, warp)
     return classes.camera_info(
         header=header, height=camera.height, width=camera.width,

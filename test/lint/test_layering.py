@@ -4,7 +4,8 @@ Each layer of the package imports only the layers below it, and rclpy only in th
 The layers, bottom up: ``core`` (per frame, numpy and OpenCV only) and ``cli`` (argument
 helpers, standard library only); ``bridge`` (ROS messages to arrays and back, without rclpy);
 ``evaluation`` (metrics, generated sequences, scoring tools); ``offline`` (bag and video tools);
-``ros`` (the node) and ``bench`` (benchmarks, which run ROS processes of their own).
+``ros`` (the node), and ``bench`` on top (benchmarks of all of them, with ROS processes of
+their own).
 """
 
 import ast
@@ -27,7 +28,7 @@ LAYERS = {
     'offline': ({'core', 'cli', 'bridge', 'evaluation', 'offline'},
                 {'cv2', 'matplotlib', 'numpy', 'rosbags', 'yaml'}),
     'ros': ({'core', 'cli', 'bridge', 'ros'}, {'numpy'} | ROS),
-    'bench': ({'core', 'cli', 'bridge', 'evaluation', 'bench'}, {'cv2', 'numpy'} | ROS),
+    'bench': ({'core', 'cli', 'bridge', 'evaluation', 'ros', 'bench'}, {'cv2', 'numpy'} | ROS),
 }
 DYNAMIC_IMPORTERS = {'__import__', 'import_module'}
 

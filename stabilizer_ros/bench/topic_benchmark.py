@@ -1,10 +1,11 @@
 """
-Benchmark the compressed output: what ``stabilized/image_raw/compressed`` costs per frame.
+Benchmark the stabilized camera's topics: what each costs per frame.
 
 Stabilized frames are made first (untimed); then, per codec at the node's defaults, each frame's
 encoding into an rclpy ``CompressedImage`` (the worker's cost when someone subscribes) and its
-``publish`` to a reliable subscriber in this process are timed, beside the raw image's publish.
-Run: ``python -m stabilizer_ros.bench.compression_benchmark [--size 1280x720] [--frames 60]``.
+``publish`` to a reliable subscriber in this process are timed, beside the raw image's and the
+stabilized ``camera_info``'s (building it from the camera's calibration and the frame's warp).
+Run: ``stabilizer_topic_benchmark [--size 1280x720] [--frames 60]``.
 """
 
 import argparse
@@ -20,14 +21,16 @@ import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import CompressedImage, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image
 
 from ..bridge.compression import compressed_message
 from ..bridge.conversions import array_to_image_fields
+from ..bridge.messages import camera_info_message
 from ..bridge.settings import NodeConfig
 from ..cli import format_size, int_type, parse_size
 from ..core import Stabilizer, StabilizerConfig
 from ..evaluation.synthetic import ShakySequence
+from ..ros.node import RCLPY_CLASSES
 
 _PERIOD = 1.0 / 30.0  # publish at a camera's pace, so DDS is not measured saturated
 
@@ -38,19 +41,29 @@ def _data(values: np.ndarray) -> array.array:
     return buffer
 
 
-def stabilized_frames(width: int, height: int, frames: int) -> List[np.ndarray]:
+def stabilized_frames(width: int, height: int, frames: int) -> List[Any]:
     """
-    Return the stabilized bgr8 images of a generated sequence.
+    Return the stabilized frames of a generated sequence.
 
     :param width: frame width
     :param height: frame height
     :param frames: number of frames
-    :return: one stabilized image per frame
+    :return: the core's output frames
     """
     stabilizer = Stabilizer(StabilizerConfig())
     outputs = [out for image, stamp in ShakySequence(width, height, frames, seed=5)
                for out in stabilizer.push(image, float(stamp))]
-    return [out.image for out in outputs + stabilizer.flush()]
+    return outputs + stabilizer.flush()
+
+
+def _camera(width: int, height: int) -> CameraInfo:
+    focal = 0.8 * width
+    k = np.array([[focal, 0.0, width / 2.0], [0.0, focal, height / 2.0], [0.0, 0.0, 1.0]])
+    info = CameraInfo(width=width, height=height, distortion_model='plumb_bob')
+    info.d = [0.0] * 5
+    info.k, info.r = k.ravel(), np.eye(3).ravel()
+    info.p = np.hstack((k, np.zeros((3, 1)))).ravel()
+    return info
 
 
 class _Loop:
@@ -59,11 +72,12 @@ class _Loop:
     def __init__(self) -> None:
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=90 + os.getpid() % 10)  # off the tests
-        self.node = rclpy.create_node('compression_benchmark', context=self.context)
+        self.node = rclpy.create_node('topic_benchmark', context=self.context)
         qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.received = 0
         self.publishers = {}
-        for kind, topic in ((CompressedImage, 'bench/image/compressed'), (Image, 'bench/image')):
+        for kind, topic in ((CompressedImage, 'bench/image/compressed'), (Image, 'bench/image'),
+                            (CameraInfo, 'bench/camera_info')):
             self.publishers[kind] = self.node.create_publisher(kind, topic, qos)
             self.node.create_subscription(kind, topic, self._count, qos)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -85,14 +99,15 @@ class _Loop:
         rclpy.try_shutdown(context=self.context)
 
 
-def measure(images: List[np.ndarray], loop: _Loop) -> Dict[str, Dict[str, np.ndarray]]:
+def measure(frames: List[Any], loop: _Loop) -> Dict[str, Dict[str, np.ndarray]]:
     """
-    Time the compressed output per frame, per codec, and the raw image's publish.
+    Time the compressed output per frame, per codec, the raw image's and the camera_info's.
 
-    :param images: stabilized bgr8 images
+    :param frames: stabilized frames (bgr8)
     :param loop: the publishers and subscribers
     :return: per case, arrays of per-frame milliseconds (``encode``, ``publish``) and ``kb``
     """
+    images = [frame.image for frame in frames]
     results: Dict[str, Dict[str, List[float]]] = {}
     for codec in ('jpeg', 'png'):
         config = NodeConfig(compressed_format=codec)
@@ -118,6 +133,17 @@ def measure(images: List[np.ndarray], loop: _Loop) -> Dict[str, Dict[str, np.nda
         raw['encode'].append((built - start) * 1e3)
         raw['publish'].append((time.perf_counter() - built) * 1e3)
         raw['kb'].append(len(msg.data) / 1e3)
+        time.sleep(_PERIOD)
+    info = results.setdefault('camera_info', {'encode': [], 'publish': [], 'kb': []})
+    camera = _camera(images[0].shape[1], images[0].shape[0])
+    for frame in frames:
+        start = time.perf_counter()
+        msg = camera_info_message(camera.header, camera, frame.warp, RCLPY_CLASSES)
+        built = time.perf_counter()
+        loop.publishers[CameraInfo].publish(msg)
+        info['encode'].append((built - start) * 1e3)
+        info['publish'].append((time.perf_counter() - built) * 1e3)
+        info['kb'].append(0.0)
         time.sleep(_PERIOD)
     return {case: {key: np.array(values) for key, values in samples.items()}
             for case, samples in results.items()}
@@ -153,14 +179,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     parser.add_argument('--frames', type=int_type(1, 2000), default=60,
                         help='stabilized frames per case')
     args = parser.parse_args(argv)
-    images = stabilized_frames(*args.size, args.frames)
+    frames = stabilized_frames(*args.size, args.frames)
     cv2.setNumThreads(1)
     loop = _Loop()
     try:
-        results = measure(images, loop)
+        results = measure(frames, loop)
     finally:
         loop.close()
-    print(f'stabilizer_ros compressed output: {format_size(args.size)} bgr8, {len(images)} '
+    print(f'stabilizer_ros compressed output: {format_size(args.size)} bgr8, {len(frames)} '
           f'frames per case, jpeg_quality {NodeConfig().compressed_jpeg_quality}, png_level '
           f'{NodeConfig().compressed_png_level}, OpenCV {cv2.__version__}, 1 thread; encode '
           'includes filling the rclpy message')
