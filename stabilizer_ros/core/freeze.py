@@ -25,6 +25,9 @@ class FreezeReason(StrEnum):
     ROTATION = 'rotation'
     TX = 'translation_x'
     TY = 'translation_y'
+    # Not a freeze: the visual estimate failed or was rejected, and the gyro's rotation
+    # stands in for it (``value`` is the frame's visual reason, see ``MotionEstimate``).
+    GYRO = 'gyro'
 
 
 _PERIOD_HISTORY = 31

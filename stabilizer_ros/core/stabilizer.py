@@ -16,6 +16,7 @@ from .estimation import (check_available, EstimateStatus, FIRST_FRAME, make_esti
                          MotionEstimate, REPEATED, to_estimation_grey)
 from .freeze import FreezeDecision, FreezeDetector, FreezeReason, mean_abs_difference
 from .geometry import IDENTITY, Motion
+from .gyro import GyroPrior
 from .intention import CropAwareIntention, intention_at
 from .path import relative_paths, StepWindow
 
@@ -39,6 +40,7 @@ class StepSource(StrEnum):
     MEASURED = 'measured'
     PREDICTED = 'predicted'
     IDENTITY = 'identity'
+    GYRO = 'gyro'
 
 
 @dataclass(frozen=True)
@@ -48,8 +50,10 @@ class StabilizedFrame:
 
     ``inter_frame`` is the measured ``cur_from_prev``, kept even when the frame is frozen;
     ``step`` is the ``cur_from_prev`` the path moved by, and ``step_source`` says where it came
-    from: ``measured``, ``predicted`` (a frozen frame: the mean of the last kept steps) or
-    ``identity`` (a repeated frame, or the first). ``path`` and ``intention`` are
+    from: ``measured``, ``predicted`` (a frozen frame: the mean of the last kept steps),
+    ``gyro`` (vision failed or was rejected and the gyro's rotation stands in: the frame is
+    kept, with freeze reason ``gyro``) or ``identity`` (a repeated frame, or the first).
+    ``path`` and ``intention`` are
     ``cur_from_reference`` and ``intended_from_reference``, relative to frame ``reference``:
     the reference moves on every :data:`REFERENCE_SPAN` frames, so both stay bounded on an
     unbounded stream (the filter itself never uses them). ``correction`` is
@@ -166,14 +170,18 @@ class Stabilizer:
     The stabilizer keeps a reference to each input image until it has been output.
     """
 
-    def __init__(self, config: Optional[StabilizerConfig] = None) -> None:
+    def __init__(self, config: Optional[StabilizerConfig] = None,
+                 gyro: Optional[GyroPrior] = None) -> None:
         """
         Create a stabilizer.
 
         :param config: the configuration (defaults to the paper's settings)
+        :param gyro: the camera's gyro, or None for vision alone. The caller adds its samples
+            (``gyro.gyro.add``) before pushing the frames they span.
         :raises ValueError: when the configured estimation method is unavailable
         """
         self._config = config or StabilizerConfig()
+        self.gyro = gyro
         self._segment: Optional[_Segment] = None
         self._frames_in = 0
         check_available(self._config.estimation)
@@ -233,7 +241,8 @@ class Stabilizer:
         prepared = time.perf_counter()
         estimate, difference = self._measure(segment, grey)
         decision = segment.detector.decide(estimate, stamp, difference)
-        step, source = _path_step(segment, estimate, decision)
+        step, source, decision = self._gyro_step(segment, stamp, decision) or \
+            (*_path_step(segment, estimate, decision), decision)
         self._advance_path(segment, step)
         segment.pending.append(_Pending(image, self._frames_in, stamp, estimate, decision,
                                         step, source, segment.reference, segment.path, tag))
@@ -280,6 +289,23 @@ class Stabilizer:
             segment.reference, segment.path = self._frames_in, IDENTITY
         else:
             segment.path = segment.path.then(step)
+
+    def _gyro_step(self, segment: _Segment, stamp: float,
+                   decision: FreezeDecision) -> Optional[Tuple[Motion, str, FreezeDecision]]:
+        """
+        Stand the gyro's motion in for a frame that vision failed or rejected.
+
+        A repeated frame is not: its image did not move whatever the camera did.
+        """
+        if self.gyro is None or not decision.frozen or decision.reason == FreezeReason.REPEATED \
+                or segment.grey is None or not math.isfinite(segment.last_stamp):
+            return None
+        motion = self.gyro.motion(segment.last_stamp, stamp, segment.size)
+        if motion is None:
+            return None
+        segment.kept_steps.append(motion.vector())
+        kept = FreezeDecision(False, FreezeReason.GYRO, decision.value, decision.limit)
+        return motion, StepSource.GYRO, kept
 
     def _measure(self, segment: _Segment, grey: np.ndarray) -> Tuple[MotionEstimate, float]:
         if segment.grey is None:
