@@ -157,7 +157,7 @@ class ShakySequence:
         low = np.floor(reach.min(axis=0)) - 8
         high = np.ceil(reach.max(axis=0)) + 8
         scene_width, scene_height = int(high[0] - low[0]), int(high[1] - low[1])
-        return _texture(scene_width, scene_height, self._rng), (-low[0], -low[1])
+        return texture(scene_width, scene_height, self._rng), (-low[0], -low[1])
 
 
 def _check_events(frames: int, bursts: Sequence[FreezeBurst], drops: Sequence[Drop]) -> None:
@@ -219,8 +219,15 @@ def _expected_freezes(bursts: Sequence[FreezeBurst], drops: Sequence[Drop]) -> D
     return expected
 
 
-def _texture(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
-    """Multi-octave colour noise with random shapes, so there are corners at every scale."""
+def texture(width: int, height: int, rng: np.random.Generator) -> np.ndarray:
+    """
+    Return a scene of multi-octave colour noise and random shapes: corners at every scale.
+
+    :param width: width in pixels
+    :param height: height in pixels
+    :param rng: the random generator
+    :return: HxWx3 uint8
+    """
     scene = np.zeros((height, width, 3), np.float32)
     for cell, weight in ((4, 60.0), (16, 70.0), (64, 80.0)):
         small = rng.random((height // cell + 2, width // cell + 2, 3)).astype(np.float32)
@@ -269,7 +276,7 @@ class ForwardFlight:
                         for _ in range(3)]
         self._noise_bank = [rng.normal(0.0, 1.0, (height, width, 3)).astype(np.float32)
                             for _ in range(_NOISE_FIELDS)]
-        self._texture = _texture(64, 256, rng).astype(np.float32)
+        self._texture = texture(64, 256, rng).astype(np.float32)
         ys, xs = np.mgrid[0:height, 0:width].astype(np.float32)
         self._pixels = (xs - (width - 1) / 2.0, ys - (height - 1) / 2.0)
         self._vanishing_radius = 0.12 * min(width, height)

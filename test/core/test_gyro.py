@@ -1,0 +1,131 @@
+"""The gyro prior: integration of stamped rates, their image motion, and frames vision loses."""
+
+from collections import Counter
+import math
+
+import numpy as np
+import pytest
+from stabilizer_ros.core import image_center, Stabilizer, StabilizerConfig
+from stabilizer_ros.core.gyro import (focal_intrinsics, Gyro, GyroPrior, OPTICAL_FROM_FLU,
+                                      rotation_motion)
+from stabilizer_ros.evaluation.gyro_flight import ImuNoise, RotationFlight, Stretch
+
+K = focal_intrinsics(500.0, 640, 480)
+CENTER = image_center(640, 480)
+
+
+def steady_gyro(rate, camera_from_imu=np.eye(3), seconds: float = 1.0) -> Gyro:
+    """Return a gyro that measured one constant rate at 400 Hz."""
+    gyro = Gyro(camera_from_imu)
+    for index in range(int(seconds * 400) + 1):
+        assert gyro.add(index / 400.0, rate)
+    return gyro
+
+
+def test_constant_rate_integrates_exactly():
+    """0.5 rad/s about the optical axis for 0.1 s, between samples too, is a 0.05 rad roll."""
+    rotation = steady_gyro((0.0, 0.0, 0.5)).rotation(0.1013, 0.2013)
+    assert np.allclose(rotation, [[math.cos(0.05), -math.sin(0.05), 0.0],
+                                  [math.sin(0.05), math.cos(0.05), 0.0], [0.0, 0.0, 1.0]],
+                       atol=1e-12)
+
+
+def test_image_motion_of_roll_and_yaw():
+    """A roll turns the image the other way about its centre; a yaw right moves it left."""
+    roll = rotation_motion(steady_gyro((0.0, 0.0, 0.5)).rotation(0.1, 0.2), K, CENTER)
+    assert (roll.scale, roll.theta, roll.tx, roll.ty) == pytest.approx((1.0, -0.05, 0, 0),
+                                                                       abs=1e-9)
+    yaw = rotation_motion(steady_gyro((0.0, 0.3, 0.0)).rotation(0.1, 0.2), K, CENTER)
+    assert yaw.tx < -500.0 * math.tan(0.03) * 0.99 and abs(yaw.ty) < 1e-9
+
+
+def test_imu_frame_is_turned_into_the_camera_frame():
+    """An FLU IMU's yaw (about its z, up) is the optical frame's rotation about -y."""
+    gyro = steady_gyro((0.0, 0.0, 0.3), OPTICAL_FROM_FLU)
+    yaw = rotation_motion(gyro.rotation(0.1, 0.2), K, CENTER)
+    assert yaw.tx > 500.0 * math.tan(0.03) * 0.99  # a turn left moves the scene right
+
+
+def test_bad_samples_and_gaps_are_refused():
+    """Samples not after the last or not finite are dropped; a gap is not integrated over."""
+    gyro = Gyro(np.eye(3))
+    assert gyro.add(0.0, (0.0, 0.0, 0.0)) and gyro.add(0.01, (0.0, 0.0, 0.0))
+    assert not gyro.add(0.01, (1.0, 0.0, 0.0)) and not gyro.add(0.005, (1.0, 0.0, 0.0))
+    assert not gyro.add(0.02, (math.nan, 0.0, 0.0))
+    assert gyro.add(0.2, (0.0, 0.0, 0.0))
+    assert gyro.covers(0.0, 0.01) and not gyro.covers(0.0, 0.1)
+    assert not gyro.covers(0.15, 0.3)
+    with pytest.raises(ValueError, match='no gyro samples'):
+        gyro.rotation(0.15, 0.3)
+    with pytest.raises(ValueError, match='rotation'):
+        Gyro(np.diag([1.0, 1.0, -1.0]))
+    with pytest.raises(ValueError, match='focal'):
+        GyroPrior(gyro)
+
+
+def prior_for(flight: RotationFlight) -> GyroPrior:
+    """Return a prior fed with every gyro sample of a flight."""
+    gyro = Gyro(time_offset=flight.imu_offset)
+    for row in flight.imu:
+        gyro.add(row[0], row[1:])
+    return GyroPrior(gyro, intrinsics=flight.intrinsics)
+
+
+def test_flight_truth_matches_its_gyro_and_its_frames():
+    """The generator is consistent: an exact gyro and the tracker both find its motion."""
+    flight = RotationFlight(seconds=2.0, noise=ImuNoise(white=0.0, bias=(0.0,) * 3, walk=0.0),
+                            imu_offset=0.02)
+    truth = flight.true_inter_frame()
+    prior = prior_for(flight)
+    size = (flight.width, flight.height)
+    for index in range(1, len(flight)):
+        motion = prior.motion(flight.stamps[index - 1], flight.stamps[index], size)
+        # 400 Hz samples of a rate that varies at up to 9 Hz: hundredths of a pixel.
+        assert np.allclose(motion.vector(), truth[index].vector(), atol=1e-2)
+    stabilizer = Stabilizer(StabilizerConfig())
+    outputs = [o for image, stamp in flight for o in stabilizer.push(image, stamp)]
+    outputs += stabilizer.flush()
+    errors = [math.hypot(o.inter_frame.tx - truth[o.index].tx,
+                         o.inter_frame.ty - truth[o.index].ty)
+              for o in outputs[1:] if not o.freeze.frozen]
+    assert len(errors) > 0.9 * len(flight) and np.median(errors) < 0.3
+
+
+@pytest.fixture(scope='module')
+def hard_flight():
+    """Give a flight with a featureless view, a dark stretch and a fast yaw."""
+    return RotationFlight(seconds=6.0, stretches=[
+        Stretch('featureless', 1.0, 1.0), Stretch('dark', 2.5, 0.7),
+        Stretch('fast_yaw', 3.8, 0.8)])
+
+
+def run(flight: RotationFlight, gyro: bool) -> list:
+    """Stabilize a flight with or without its gyro."""
+    stabilizer = Stabilizer(StabilizerConfig(), gyro=prior_for(flight) if gyro else None)
+    outputs = [o for image, stamp in flight for o in stabilizer.push(image, stamp)]
+    return outputs + stabilizer.flush()
+
+
+def test_gyro_stands_in_where_vision_fails(hard_flight):
+    """Featureless and too-fast frames freeze without the gyro, and move with it."""
+    truth = hard_flight.true_inter_frame()
+    frozen = {gyro: Counter(hard_flight.in_stretch(o.index) for o in run(hard_flight, gyro)
+                            if o.freeze.frozen) for gyro in (False, True)}
+    assert frozen[False]['featureless'] >= 25 and frozen[False]['fast_yaw'] >= 3
+    assert frozen[True]['featureless'] == frozen[True]['fast_yaw'] == 0
+    substituted = [o for o in run(hard_flight, True) if o.step_source == 'gyro']
+    assert substituted and all(o.freeze.reason == 'gyro' for o in substituted)
+    errors = [math.hypot(o.step.tx - truth[o.index].tx, o.step.ty - truth[o.index].ty)
+              for o in substituted]
+    assert max(errors) < 1.0, max(errors)
+
+
+def test_without_samples_nothing_changes(hard_flight):
+    """A prior with no samples over the frames leaves the vision-only result as it was."""
+    empty = GyroPrior(Gyro(), intrinsics=hard_flight.intrinsics)
+    short = RotationFlight(seconds=1.5, stretches=[Stretch('featureless', 0.5, 0.5)])
+    plain = Stabilizer(StabilizerConfig())
+    with_empty = Stabilizer(StabilizerConfig(), gyro=empty)
+    for image, stamp in short:
+        for a, b in zip(plain.push(image, stamp), with_empty.push(image, stamp)):
+            assert np.array_equal(a.image, b.image) and a.freeze == b.freeze
