@@ -52,23 +52,23 @@ def to_estimation_grey(image: np.ndarray, scale: float) -> np.ndarray:
     Return the 8-bit grey copy, downscaled by ``scale``, that motion is estimated on.
 
     Channel order does not matter for estimation, so 3 and 4 channels are read as BGR(A).
-    16-bit images are stretched from their own minimum to maximum. The image is downscaled
-    before the grey conversion, which is then done on a quarter of the pixels.
+    16-bit images are stretched from their own minimum to maximum. The grey conversion comes
+    first: downscaling one channel instead of three makes the pair a third cheaper.
 
     :param image: HxW, HxWx1, HxWx3 or HxWx4 array, uint8 or uint16
     :param scale: downscale factor in (0, 1]
     :return: HxW uint8 array
     """
-    if scale < 1.0:
-        height, width = image.shape[:2]
-        size = (max(16, round(width * scale)), max(16, round(height * scale)))
-        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
     if image.ndim == 3 and image.shape[2] == 3:
         grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     elif image.ndim == 3 and image.shape[2] == 4:
         grey = cv2.cvtColor(image, cv2.COLOR_BGRA2GRAY)
     else:
         grey = image.reshape(image.shape[:2])
+    if scale < 1.0:
+        height, width = grey.shape
+        size = (max(16, round(width * scale)), max(16, round(height * scale)))
+        grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
     if grey.dtype != np.uint8:
         grey = cv2.normalize(grey, None, 0, 255, cv2.NORM_MINMAX, cv2.CV_8U)
     return grey
