@@ -113,13 +113,13 @@ class Motion:
         :param center: ``(cx, cy)`` in pixels
         :return: the motion
         """
-        linear = np.asarray(matrix, dtype=np.float64)[:2, :2]
-        offset = np.asarray(matrix, dtype=np.float64)[:2, 2]
-        c = np.asarray(center, dtype=np.float64)
-        theta = math.atan2(linear[1, 0] - linear[0, 1], linear[0, 0] + linear[1, 1])
-        scale = math.sqrt(max(abs(np.linalg.det(linear)), 1e-12))
-        tx, ty = offset + linear @ c - c
-        return cls(scale, theta, float(tx), float(ty))
+        # Plain floats: this runs once a frame, and numpy's 2x2 calls cost ten times more.
+        (a, b, offset_x), (c, d, offset_y) = np.asarray(matrix, dtype=np.float64)[:2].tolist()
+        center_x, center_y = center
+        theta = math.atan2(c - b, a + d)
+        scale = math.sqrt(max(abs(a * d - b * c), 1e-12))
+        return cls(scale, theta, offset_x + a * center_x + b * center_y - center_x,
+                   offset_y + c * center_x + d * center_y - center_y)
 
 
 IDENTITY = Motion()
