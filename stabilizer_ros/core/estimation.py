@@ -29,6 +29,7 @@ _LK_LEVELS = 3
 _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 0.03)
 _FORWARD_BACKWARD_LIMIT = 0.5  # estimation-image pixels
 _REDETECT_FRACTION = 0.5
+_KEEP_FRACTION = 0.8
 _RATIO_TEST = 0.8
 _TRANSLATION_HYPOTHESES = 200
 
@@ -182,6 +183,9 @@ class KltEstimator(MotionEstimator):
         super().__init__(config)
         self._grey: Optional[np.ndarray] = None
         self._points = np.zeros((0, 1, 2), np.float32)
+        # How many points the last detection found: a frame with few corners is tracked on
+        # until a fifth of them are lost, instead of being detected again every frame.
+        self._detected = config.max_features
 
     def estimate(self, grey: np.ndarray) -> MotionEstimate:
         """
@@ -190,8 +194,10 @@ class KltEstimator(MotionEstimator):
         :param grey: the estimation image of the current frame
         :return: the estimate, in full-resolution pixels
         """
-        if len(self._points) < _REDETECT_FRACTION * self._config.max_features:
+        if len(self._points) < _REDETECT_FRACTION * self._config.max_features \
+                and len(self._points) < _KEEP_FRACTION * self._detected:
             self._points = self._detect(self._grey)
+            self._detected = len(self._points)
         prev_points, cur_points = self._track(grey)
         result, inliers = self._result(prev_points, cur_points, grey)
         if result.status == EstimateStatus.OK:
@@ -199,12 +205,13 @@ class KltEstimator(MotionEstimator):
             return result
         detected = self._detect(grey)
         if len(detected) >= _MIN_SAMPLE['affine']:
-            self._grey, self._points = grey, detected
+            self._grey, self._points, self._detected = grey, detected, len(detected)
         return result
 
     def _set_reference(self, grey: np.ndarray) -> None:
         self._grey = grey
         self._points = np.zeros((0, 1, 2), np.float32)
+        self._detected = self._config.max_features
 
     def _detect(self, grey: np.ndarray) -> np.ndarray:
         """Detect corners on a half-size copy: tracking refines them, and it is 4x cheaper."""

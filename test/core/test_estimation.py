@@ -171,6 +171,25 @@ def test_featureless_frame_in_a_stream_is_frozen(shaky_small_frames, run_stabili
     assert outputs[9].estimate.status == 'ok'
 
 
+def test_klt_tracks_on_when_detection_finds_fewer_than_half_of_max_features(
+        monkeypatch, shaky_vga, shaky_vga_frames):
+    """A scene with fewer corners than asked for is detected again only when tracks are lost."""
+    detect = cv2.goodFeaturesToTrack
+    calls = []
+
+    def counting(*args, **kwargs):
+        corners = detect(*args, **kwargs)
+        calls.append(0 if corners is None else len(corners))
+        return corners
+    monkeypatch.setattr(cv2, 'goodFeaturesToTrack', counting)
+    frames = shaky_vga_frames[:30]
+    estimates = estimate_stream(frames, EstimationConfig(max_features=5000))
+    assert max(calls) < 2500
+    assert len(calls) <= len(frames) // 3, calls
+    assert all(estimate.status == 'ok' for estimate in estimates)
+    assert_within(median_errors(estimates, shaky_vga.true_inter_frame[1:30]), BOUNDS['klt'])
+
+
 @pytest.mark.parametrize('shape, dtype', [
     ((48, 64), np.uint8), ((48, 64, 1), np.uint8), ((48, 64, 3), np.uint8),
     ((48, 64, 4), np.uint8), ((48, 64), np.uint16)])
