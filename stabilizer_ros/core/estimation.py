@@ -194,8 +194,7 @@ class KltEstimator(MotionEstimator):
         :param grey: the estimation image of the current frame
         :return: the estimate, in full-resolution pixels
         """
-        if len(self._points) < _REDETECT_FRACTION * self._config.max_features \
-                and len(self._points) < _KEEP_FRACTION * self._detected:
+        if self._needs_detection():
             self._points = self._detect(self._grey)
             self._detected = len(self._points)
         prev_points, cur_points = self._track(grey)
@@ -212,6 +211,12 @@ class KltEstimator(MotionEstimator):
         self._grey = grey
         self._points = np.zeros((0, 1, 2), np.float32)
         self._detected = self._config.max_features
+
+    def _needs_detection(self) -> bool:
+        """Tell whether too few points are tracked: under half the most, and a fifth lost."""
+        tracked = len(self._points)
+        return tracked == 0 or (tracked < _REDETECT_FRACTION * self._config.max_features
+                                and tracked < _KEEP_FRACTION * self._detected)
 
     def _detect(self, grey: np.ndarray) -> np.ndarray:
         """Detect corners on a half-size copy: tracking refines them, and it is 4x cheaper."""
