@@ -245,7 +245,8 @@ class KltEstimator(MotionEstimator):
         backward, back_status, _ = cv2.calcOpticalFlowPyrLK(
             grey, self._grey, forward, self._points.copy(), winSize=_LK_WINDOW, maxLevel=0,
             criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-        error = np.linalg.norm((backward - self._points).reshape(-1, 2), axis=1)
+        drift = (backward - self._points).reshape(-1, 2)
+        error = np.hypot(drift[:, 0], drift[:, 1])
         good = (status.ravel() == 1) & (back_status.ravel() == 1) & \
             (error < _FORWARD_BACKWARD_LIMIT)
         return self._points.reshape(-1, 2)[good], forward.reshape(-1, 2)[good]
