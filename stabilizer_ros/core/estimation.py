@@ -54,7 +54,7 @@ def to_estimation_grey(image: np.ndarray, scale: float) -> np.ndarray:
 
     Channel order does not matter for estimation, so 3 and 4 channels are read as BGR(A).
     16-bit images are stretched from their own minimum to maximum. The grey conversion comes
-    first: downscaling one channel instead of three makes the pair a third cheaper.
+    first, so that only one channel is downscaled.
 
     :param image: HxW, HxWx1, HxWx3 or HxWx4 array, uint8 or uint16
     :param scale: downscale factor in (0, 1]
