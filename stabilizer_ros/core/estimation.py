@@ -29,6 +29,7 @@ _LK_LEVELS = 3
 _LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 10, 0.03)
 _FORWARD_BACKWARD_LIMIT = 0.5  # estimation-image pixels
 _REDETECT_FRACTION = 0.5
+_KEEP_FRACTION = 0.8
 _RATIO_TEST = 0.8
 _TRANSLATION_HYPOTHESES = 200
 
@@ -52,23 +53,23 @@ def to_estimation_grey(image: np.ndarray, scale: float) -> np.ndarray:
     Return the 8-bit grey copy, downscaled by ``scale``, that motion is estimated on.
 
     Channel order does not matter for estimation, so 3 and 4 channels are read as BGR(A).
-    16-bit images are stretched from their own minimum to maximum. The image is downscaled
-    before the grey conversion, which is then done on a quarter of the pixels.
+    16-bit images are stretched from their own minimum to maximum. The grey conversion comes
+    first, so that only one channel is downscaled.
 
     :param image: HxW, HxWx1, HxWx3 or HxWx4 array, uint8 or uint16
     :param scale: downscale factor in (0, 1]
     :return: HxW uint8 array
     """
-    if scale < 1.0:
-        height, width = image.shape[:2]
-        size = (max(16, round(width * scale)), max(16, round(height * scale)))
-        image = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
     if image.ndim == 3 and image.shape[2] == 3:
         grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
     elif image.ndim == 3 and image.shape[2] == 4:
         grey = cv2.cvtColor(image, cv2.COLOR_BGRA2GRAY)
     else:
         grey = image.reshape(image.shape[:2])
+    if scale < 1.0:
+        height, width = grey.shape
+        size = (max(16, round(width * scale)), max(16, round(height * scale)))
+        grey = cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
     if grey.dtype != np.uint8:
         grey = cv2.normalize(grey, None, 0, 255, cv2.NORM_MINMAX, cv2.CV_8U)
     return grey
@@ -182,6 +183,9 @@ class KltEstimator(MotionEstimator):
         super().__init__(config)
         self._grey: Optional[np.ndarray] = None
         self._points = np.zeros((0, 1, 2), np.float32)
+        # How many points the last detection found: a frame with few corners is tracked on
+        # until a fifth of them are lost, instead of being detected again every frame.
+        self._detected = config.max_features
 
     def estimate(self, grey: np.ndarray) -> MotionEstimate:
         """
@@ -190,8 +194,9 @@ class KltEstimator(MotionEstimator):
         :param grey: the estimation image of the current frame
         :return: the estimate, in full-resolution pixels
         """
-        if len(self._points) < _REDETECT_FRACTION * self._config.max_features:
+        if self._needs_detection():
             self._points = self._detect(self._grey)
+            self._detected = len(self._points)
         prev_points, cur_points = self._track(grey)
         result, inliers = self._result(prev_points, cur_points, grey)
         if result.status == EstimateStatus.OK:
@@ -199,12 +204,19 @@ class KltEstimator(MotionEstimator):
             return result
         detected = self._detect(grey)
         if len(detected) >= _MIN_SAMPLE['affine']:
-            self._grey, self._points = grey, detected
+            self._grey, self._points, self._detected = grey, detected, len(detected)
         return result
 
     def _set_reference(self, grey: np.ndarray) -> None:
         self._grey = grey
         self._points = np.zeros((0, 1, 2), np.float32)
+        self._detected = self._config.max_features
+
+    def _needs_detection(self) -> bool:
+        """Tell whether too few points are tracked: under half the most, and a fifth lost."""
+        tracked = len(self._points)
+        return tracked == 0 or (tracked < _REDETECT_FRACTION * self._config.max_features
+                                and tracked < _KEEP_FRACTION * self._detected)
 
     def _detect(self, grey: np.ndarray) -> np.ndarray:
         """Detect corners on a half-size copy: tracking refines them, and it is 4x cheaper."""
@@ -233,7 +245,8 @@ class KltEstimator(MotionEstimator):
         backward, back_status, _ = cv2.calcOpticalFlowPyrLK(
             grey, self._grey, forward, self._points.copy(), winSize=_LK_WINDOW, maxLevel=0,
             criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-        error = np.linalg.norm((backward - self._points).reshape(-1, 2), axis=1)
+        drift = (backward - self._points).reshape(-1, 2)
+        error = np.hypot(drift[:, 0], drift[:, 1])
         good = (status.ravel() == 1) & (back_status.ravel() == 1) & \
             (error < _FORWARD_BACKWARD_LIMIT)
         return self._points.reshape(-1, 2)[good], forward.reshape(-1, 2)[good]
