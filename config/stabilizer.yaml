@@ -42,6 +42,19 @@ stabilizer:
       border: crop_zoom
       # Fixed zoom about the centre applied to every output frame [1.0, 3.0]
       zoom: 1.1
+    imu:
+      # Optical frame in the IMU frame: roll (rad) [-6.2832, 6.2832]
+      camera_roll: -1.5707963267948966
+      # Optical frame in the IMU frame: pitch (rad) [-6.2832, 6.2832]
+      camera_pitch: 0.0
+      # Optical frame in the IMU frame: yaw (rad) [-6.2832, 6.2832]
+      camera_yaw: -1.5707963267948966
+      # Seconds added to a frame stamp to give the IMU time of the same instant [-1.0, 1.0]
+      time_offset: 0.0
+      # Focal length in pixels of the gyro image motion when no camera_info is given; 0: only with camera_info [0.0, 100000.0]
+      focal_length: 0.0
+      # Longest interval (s) between gyro samples integrated over; a longer one falls back to vision [0.001, 1.0]
+      max_gap: 0.05
     # Seconds without input after which held frames are flushed, so a dead link strands nothing [0.05, 60.0]
     flush_timeout: 1.0
     # Subscribe image_raw/compressed (CompressedImage) instead of image_raw (Image) (read-only: needs a restart)

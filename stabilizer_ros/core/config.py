@@ -165,8 +165,39 @@ class CompensationConfig(Validated):
                          low=1.0, high=3.0)
 
 
+_HALF_PI = 1.5707963267948966
+
+
+@dataclass(frozen=True)
+class ImuConfig(Validated):
+    """
+    How the camera's gyro, when one is given, maps to the image.
+
+    The camera's optical frame (x right, y down, z forward) sits in the IMU's frame at the
+    rotation ``camera_roll``, ``camera_pitch``, ``camera_yaw`` (fixed-axis x, y, z, as a URDF
+    joint's ``rpy``): the defaults are a camera looking along the x axis of an FLU body
+    (REP 103), as ``static_transform_publisher ... -1.5708 0 -1.5708`` would give.
+    """
+
+    prefix = 'imu'
+    camera_roll: float = option(-_HALF_PI, 'Optical frame in the IMU frame: roll (rad)',
+                                low=-6.2832, high=6.2832)
+    camera_pitch: float = option(0.0, 'Optical frame in the IMU frame: pitch (rad)',
+                                 low=-6.2832, high=6.2832)
+    camera_yaw: float = option(-_HALF_PI, 'Optical frame in the IMU frame: yaw (rad)',
+                               low=-6.2832, high=6.2832)
+    time_offset: float = option(0.0, 'Seconds added to a frame stamp to give the IMU time of '
+                                'the same instant', low=-1.0, high=1.0)
+    focal_length: float = option(0.0, 'Focal length in pixels of the gyro image motion '
+                                 'when no camera_info is given; 0: only with camera_info',
+                                 low=0.0, high=100000.0)
+    max_gap: float = option(0.05, 'Longest interval (s) between gyro samples integrated '
+                            'over; a longer one falls back to vision', low=0.001, high=1.0)
+
+
 _SECTIONS = {'estimation': EstimationConfig, 'freeze': FreezeConfig,
-             'intention': IntentionConfig, 'compensation': CompensationConfig}
+             'intention': IntentionConfig, 'compensation': CompensationConfig,
+             'imu': ImuConfig}
 
 
 @dataclass(frozen=True)
@@ -177,6 +208,7 @@ class StabilizerConfig:
     freeze: FreezeConfig = field(default_factory=FreezeConfig)
     intention: IntentionConfig = field(default_factory=IntentionConfig)
     compensation: CompensationConfig = field(default_factory=CompensationConfig)
+    imu: ImuConfig = field(default_factory=ImuConfig)
 
     def __post_init__(self) -> None:
         if self.freeze.min_inliers > self.estimation.max_features:

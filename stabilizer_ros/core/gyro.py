@@ -17,6 +17,7 @@ from typing import Deque, Optional, Tuple
 import cv2
 import numpy as np
 
+from .config import ImuConfig
 from .geometry import Center, image_center, Motion
 
 # The optical frame of a camera looking along an FLU body's x axis (REP 103 body, REP 103
@@ -39,6 +40,20 @@ class Gyro:
         :param time_offset: seconds added to a frame stamp to give the IMU's time of it
         :raises ValueError: when ``camera_from_imu`` is not a rotation
         """
+        self.camera_from_imu = OPTICAL_FROM_FLU
+        self.time_offset = 0.0
+        self.mount(camera_from_imu, time_offset)
+        self._stamps: Deque[float] = deque(maxlen=_KEPT)
+        self._rates: Deque[np.ndarray] = deque(maxlen=_KEPT)
+
+    def mount(self, camera_from_imu: np.ndarray, time_offset: float) -> None:
+        """
+        Set the extrinsic rotation and time offset; the samples kept apply under the new ones.
+
+        :param camera_from_imu: 3x3 rotation taking IMU-frame vectors to the camera's frame
+        :param time_offset: seconds added to a frame stamp to give the IMU's time of it
+        :raises ValueError: when ``camera_from_imu`` is not a rotation (nothing changes)
+        """
         rotation = np.asarray(camera_from_imu, dtype=np.float64)
         if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3),
                                                        atol=1e-6) \
@@ -46,8 +61,6 @@ class Gyro:
             raise ValueError('camera_from_imu must be a 3x3 rotation matrix')
         self.camera_from_imu = rotation
         self.time_offset = float(time_offset)
-        self._stamps: Deque[float] = deque(maxlen=_KEPT)
-        self._rates: Deque[np.ndarray] = deque(maxlen=_KEPT)
 
     def add(self, stamp: float, rate: np.ndarray) -> bool:
         """
@@ -63,7 +76,7 @@ class Gyro:
                 or (self._stamps and stamp <= self._stamps[-1]):
             return False
         self._stamps.append(float(stamp))
-        self._rates.append(self.camera_from_imu @ rate)
+        self._rates.append(rate)
         return True
 
     def covers(self, start: float, end: float, max_gap: float = 0.05) -> bool:
@@ -105,7 +118,23 @@ class Gyro:
         total = np.eye(3)
         for rate, duration in zip(middle_rates, np.diff(edges)):
             total = total @ cv2.Rodrigues(rate * duration)[0]
-        return total
+        return self.camera_from_imu @ total @ self.camera_from_imu.T
+
+    def image_motion(self, start: float, end: float, intrinsics: np.ndarray,
+                     size: Tuple[int, int], max_gap: float) -> Optional[Motion]:
+        """
+        Return the camera rotation's image motion between two frames, if the samples cover it.
+
+        :param start: the previous frame's stamp
+        :param end: the current frame's stamp
+        :param intrinsics: 3x3 ``K`` of the images
+        :param size: the images' ``(width, height)``
+        :param max_gap: the longest interval between samples integrated over, seconds
+        :return: the ``cur_from_prev`` motion, or None
+        """
+        if not self.covers(start, end, max_gap):
+            return None
+        return rotation_motion(self.rotation(start, end), intrinsics, image_center(*size))
 
 
 def rotation_motion(prev_from_cur: np.ndarray, intrinsics: np.ndarray,
@@ -132,6 +161,24 @@ def rotation_motion(prev_from_cur: np.ndarray, intrinsics: np.ndarray,
     a = (np.conj(centred) @ (z_after - mean_after)) / (np.conj(centred) @ centred)
     b = mean_after - a * mean_before
     return Motion(abs(a), math.atan2(a.imag, a.real), b.real, b.imag)
+
+
+def camera_from_imu(config: ImuConfig) -> np.ndarray:
+    """
+    Return the rotation taking IMU-frame vectors to the camera's optical frame.
+
+    :param config: the camera's pose in the IMU frame (fixed-axis roll, pitch, yaw)
+    :return: 3x3 ``camera_from_imu``
+    """
+    roll, pitch, yaw = config.camera_roll, config.camera_pitch, config.camera_yaw
+    imu_from_camera = _about(2, yaw) @ _about(1, pitch) @ _about(0, roll)
+    return imu_from_camera.T
+
+
+def _about(axis: int, angle: float) -> np.ndarray:
+    vector = np.zeros(3)
+    vector[axis] = angle
+    return cv2.Rodrigues(vector)[0]
 
 
 def focal_intrinsics(focal: float, width: int, height: int) -> np.ndarray:
@@ -164,47 +211,3 @@ def rotation_vector(rotation: np.ndarray) -> np.ndarray:
     cosine = (np.trace(rotation) - 1.0) / 2.0
     angle = math.atan2(sine, cosine)
     return skew * (angle / sine if sine > 1e-12 else 1.0)
-
-
-class GyroPrior:
-    """
-    What the stabilizer asks of a gyro: the ``cur_from_prev`` motion between two frames.
-
-    ``intrinsics`` gives ``K`` for an image size: the camera's calibration (``camera_info``),
-    or :func:`focal_intrinsics` from a focal length.
-    """
-
-    def __init__(self, gyro: Gyro, focal: float = 0.0,
-                 intrinsics: Optional[np.ndarray] = None, max_gap: float = 0.05) -> None:
-        """
-        Set up the prior.
-
-        :param gyro: the samples
-        :param focal: focal length in pixels, used when ``intrinsics`` is None
-        :param intrinsics: 3x3 ``K`` of the images, or None
-        :param max_gap: the longest interval between samples integrated over, seconds
-        :raises ValueError: with neither a positive focal length nor intrinsics
-        """
-        if intrinsics is None and not focal > 0.0:
-            raise ValueError('a gyro prior needs the intrinsics or a positive focal length')
-        self.gyro = gyro
-        self.focal = focal
-        self.intrinsics = intrinsics
-        self.max_gap = max_gap
-
-    def motion(self, start: float, end: float, size: Tuple[int, int]) -> Optional[Motion]:
-        """
-        Return the camera rotation's image motion between two frames, if the gyro covers it.
-
-        :param start: the previous frame's stamp
-        :param end: the current frame's stamp
-        :param size: the images' ``(width, height)``
-        :return: the ``cur_from_prev`` motion, or None without samples over the interval
-        """
-        if not self.gyro.covers(start, end, self.max_gap):
-            return None
-        width, height = size
-        intrinsics = self.intrinsics if self.intrinsics is not None else \
-            focal_intrinsics(self.focal, width, height)
-        return rotation_motion(self.gyro.rotation(start, end), intrinsics,
-                               image_center(width, height))

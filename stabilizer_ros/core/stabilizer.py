@@ -16,7 +16,7 @@ from .estimation import (check_available, EstimateStatus, FIRST_FRAME, make_esti
                          MotionEstimate, REPEATED, to_estimation_grey)
 from .freeze import FreezeDecision, FreezeDetector, FreezeReason, mean_abs_difference
 from .geometry import IDENTITY, Motion
-from .gyro import GyroPrior
+from .gyro import camera_from_imu, focal_intrinsics, Gyro
 from .intention import CropAwareIntention, intention_at
 from .path import relative_paths, StepWindow
 
@@ -170,18 +170,18 @@ class Stabilizer:
     The stabilizer keeps a reference to each input image until it has been output.
     """
 
-    def __init__(self, config: Optional[StabilizerConfig] = None,
-                 gyro: Optional[GyroPrior] = None) -> None:
+    def __init__(self, config: Optional[StabilizerConfig] = None) -> None:
         """
         Create a stabilizer.
 
         :param config: the configuration (defaults to the paper's settings)
-        :param gyro: the camera's gyro, or None for vision alone. The caller adds its samples
-            (``gyro.gyro.add``) before pushing the frames they span.
         :raises ValueError: when the configured estimation method is unavailable
         """
         self._config = config or StabilizerConfig()
-        self.gyro = gyro
+        imu = self._config.imu
+        self._gyro = Gyro(camera_from_imu(imu), imu.time_offset)
+        # The camera's K for the gyro's image motion (its camera_info); None: the focal length.
+        self.intrinsics: Optional[np.ndarray] = None
         self._segment: Optional[_Segment] = None
         self._frames_in = 0
         check_available(self._config.estimation)
@@ -219,8 +219,22 @@ class Stabilizer:
         if segment is not None:
             segment.detector.config = config.freeze
             segment.compensator = Compensator(config.compensation, *segment.size)
+        self._gyro.mount(camera_from_imu(config.imu), config.imu.time_offset)
         self._config = config
         return flushed
+
+    def add_rate(self, stamp: float, rate: Sequence[float]) -> bool:
+        """
+        Add a gyro sample; frames that vision fails or rejects then move by the gyro.
+
+        Add the samples spanning a frame before pushing it. Without samples, nothing changes.
+
+        :param stamp: the sample's IMU time in seconds (``imu.time_offset`` relates it to
+            frame stamps)
+        :param rate: angular rate ``(x, y, z)`` in the IMU frame, rad/s
+        :return: False (the sample is dropped) when it is not finite or not after the last one
+        """
+        return self._gyro.add(stamp, np.asarray(rate, dtype=np.float64))
 
     def push(self, image: np.ndarray, stamp: float, tag: Any = None) -> List[StabilizedFrame]:
         """
@@ -297,15 +311,23 @@ class Stabilizer:
 
         A repeated frame is not: its image did not move whatever the camera did.
         """
-        if self.gyro is None or not decision.frozen or decision.reason == FreezeReason.REPEATED \
+        if not decision.frozen or decision.reason == FreezeReason.REPEATED \
                 or segment.grey is None or not math.isfinite(segment.last_stamp):
             return None
-        motion = self.gyro.motion(segment.last_stamp, stamp, segment.size)
+        intrinsics = self._gyro_intrinsics(segment.size)
+        motion = None if intrinsics is None else self._gyro.image_motion(
+            segment.last_stamp, stamp, intrinsics, segment.size, self._config.imu.max_gap)
         if motion is None:
             return None
         segment.kept_steps.append(motion.vector())
         kept = FreezeDecision(False, FreezeReason.GYRO, decision.value, decision.limit)
         return motion, StepSource.GYRO, kept
+
+    def _gyro_intrinsics(self, size: Tuple[int, int]) -> Optional[np.ndarray]:
+        if self.intrinsics is not None:
+            return self.intrinsics
+        focal = self._config.imu.focal_length
+        return focal_intrinsics(focal, *size) if focal > 0.0 else None
 
     def _measure(self, segment: _Segment, grey: np.ndarray) -> Tuple[MotionEstimate, float]:
         if segment.grey is None:

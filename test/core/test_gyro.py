@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 from stabilizer_ros.core import image_center, Stabilizer, StabilizerConfig
-from stabilizer_ros.core.gyro import (focal_intrinsics, Gyro, GyroPrior, OPTICAL_FROM_FLU,
+from stabilizer_ros.core.config import ImuConfig
+from stabilizer_ros.core.gyro import (camera_from_imu, focal_intrinsics, Gyro, OPTICAL_FROM_FLU,
                                       rotation_motion)
 from stabilizer_ros.evaluation.gyro_flight import ImuNoise, RotationFlight, Stretch
 
@@ -59,16 +60,21 @@ def test_bad_samples_and_gaps_are_refused():
         gyro.rotation(0.15, 0.3)
     with pytest.raises(ValueError, match='rotation'):
         Gyro(np.diag([1.0, 1.0, -1.0]))
-    with pytest.raises(ValueError, match='focal'):
-        GyroPrior(gyro)
 
 
-def prior_for(flight: RotationFlight) -> GyroPrior:
-    """Return a prior fed with every gyro sample of a flight."""
+def test_default_mount_is_a_forward_camera_on_an_flu_body():
+    """The imu.camera_* defaults are the optical frame of a camera looking along body x."""
+    assert np.allclose(camera_from_imu(ImuConfig()), OPTICAL_FROM_FLU, atol=1e-9)
+    down = camera_from_imu(ImuConfig(camera_roll=math.pi, camera_yaw=-math.pi / 2))
+    assert np.allclose(down @ (0.0, 0.0, -1.0), (0.0, 0.0, 1.0), atol=1e-9)  # looks down
+
+
+def gyro_of(flight: RotationFlight) -> Gyro:
+    """Return a gyro fed with every sample of a flight."""
     gyro = Gyro(time_offset=flight.imu_offset)
     for row in flight.imu:
         gyro.add(row[0], row[1:])
-    return GyroPrior(gyro, intrinsics=flight.intrinsics)
+    return gyro
 
 
 def test_flight_truth_matches_its_gyro_and_its_frames():
@@ -76,10 +82,11 @@ def test_flight_truth_matches_its_gyro_and_its_frames():
     flight = RotationFlight(seconds=2.0, noise=ImuNoise(white=0.0, bias=(0.0,) * 3, walk=0.0),
                             imu_offset=0.02)
     truth = flight.true_inter_frame()
-    prior = prior_for(flight)
+    gyro = gyro_of(flight)
     size = (flight.width, flight.height)
     for index in range(1, len(flight)):
-        motion = prior.motion(flight.stamps[index - 1], flight.stamps[index], size)
+        motion = gyro.image_motion(flight.stamps[index - 1], flight.stamps[index],
+                                   flight.intrinsics, size, max_gap=0.01)
         # 400 Hz samples of a rate that varies at up to 9 Hz: hundredths of a pixel.
         assert np.allclose(motion.vector(), truth[index].vector(), atol=1e-2)
     stabilizer = Stabilizer(StabilizerConfig())
@@ -99,9 +106,14 @@ def hard_flight():
         Stretch('fast_yaw', 3.8, 0.8)])
 
 
-def run(flight: RotationFlight, gyro: bool) -> list:
-    """Stabilize a flight with or without its gyro."""
-    stabilizer = Stabilizer(StabilizerConfig(), gyro=prior_for(flight) if gyro else None)
+def run(flight: RotationFlight, gyro: bool, config: StabilizerConfig = StabilizerConfig(),
+        intrinsics: bool = True) -> list:
+    """Stabilize a flight with or without its gyro (all samples added first)."""
+    stabilizer = Stabilizer(config)
+    if intrinsics:
+        stabilizer.intrinsics = flight.intrinsics
+    for row in flight.imu if gyro else []:
+        assert stabilizer.add_rate(row[0], row[1:])
     outputs = [o for image, stamp in flight for o in stabilizer.push(image, stamp)]
     return outputs + stabilizer.flush()
 
@@ -120,12 +132,20 @@ def test_gyro_stands_in_where_vision_fails(hard_flight):
     assert max(errors) < 1.0, max(errors)
 
 
-def test_without_samples_nothing_changes(hard_flight):
-    """A prior with no samples over the frames leaves the vision-only result as it was."""
-    empty = GyroPrior(Gyro(), intrinsics=hard_flight.intrinsics)
+def test_without_samples_or_intrinsics_nothing_changes():
+    """No gyro samples, or no K and no focal length: the vision-only result, bit for bit."""
     short = RotationFlight(seconds=1.5, stretches=[Stretch('featureless', 0.5, 0.5)])
-    plain = Stabilizer(StabilizerConfig())
-    with_empty = Stabilizer(StabilizerConfig(), gyro=empty)
-    for image, stamp in short:
-        for a, b in zip(plain.push(image, stamp), with_empty.push(image, stamp)):
-            assert np.array_equal(a.image, b.image) and a.freeze == b.freeze
+    plain = run(short, gyro=False)
+    for outputs in (run(short, gyro=False, intrinsics=True),
+                    run(short, gyro=True, intrinsics=False)):
+        assert [o.freeze for o in outputs] == [o.freeze for o in plain]
+        assert all(np.array_equal(a.image, b.image) for a, b in zip(outputs, plain))
+
+
+def test_focal_length_parameter_stands_in_for_camera_info():
+    """imu.focal_length gives the gyro its K when no camera_info is there."""
+    short = RotationFlight(seconds=1.5, stretches=[Stretch('featureless', 0.5, 0.5)])
+    config = StabilizerConfig().with_values({'imu.focal_length': 0.9 * short.width})
+    outputs = run(short, gyro=True, config=config, intrinsics=False)
+    assert not any(o.freeze.frozen for o in outputs) and \
+        sum(o.step_source == 'gyro' for o in outputs) >= 14
