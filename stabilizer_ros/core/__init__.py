@@ -17,15 +17,15 @@ Geometry convention, followed by every module:
 - The filter works on ``(log_scale, theta, tx, ty)``.
 """
 
-from .config import (CompensationConfig, EstimationConfig, FreezeConfig, IntentionConfig,
-                     parameter_specs, ParameterSpec, StabilizerConfig)
+from .config import (CompensationConfig, EstimationConfig, FreezeConfig, ImuConfig,
+                     IntentionConfig, parameter_specs, ParameterSpec, StabilizerConfig)
 from .estimation import MotionEstimate
 from .freeze import FreezeDecision
 from .geometry import image_center, Motion
 from .stabilizer import StabilizedFrame, Stabilizer
 
 __all__ = [
-    'CompensationConfig', 'EstimationConfig', 'FreezeConfig', 'FreezeDecision',
+    'CompensationConfig', 'EstimationConfig', 'FreezeConfig', 'FreezeDecision', 'ImuConfig',
     'IntentionConfig', 'Motion', 'MotionEstimate', 'ParameterSpec', 'StabilizedFrame',
     'Stabilizer', 'StabilizerConfig', 'image_center', 'parameter_specs',
 ]

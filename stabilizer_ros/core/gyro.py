@@ -79,6 +79,16 @@ class Gyro:
         self._rates.append(rate)
         return True
 
+    def recent(self, stamp: float, within: float = 1.0) -> bool:
+        """
+        Tell whether samples are coming: the last one within ``within`` s of a frame's time.
+
+        :param stamp: a frame stamp
+        :param within: seconds
+        :return: whether the gyro is live around that frame
+        """
+        return bool(self._stamps) and abs(stamp + self.time_offset - self._stamps[-1]) < within
+
     def covers(self, start: float, end: float, max_gap: float = 0.05) -> bool:
         """
         Tell whether the samples span ``[start, end]`` (frame stamps) without a longer gap.

@@ -182,6 +182,7 @@ class Stabilizer:
         self._gyro = Gyro(camera_from_imu(imu), imu.time_offset)
         # The camera's K for the gyro's image motion (its camera_info); None: the focal length.
         self.intrinsics: Optional[np.ndarray] = None
+        self._waiting: Optional[Tuple[np.ndarray, float, Any]] = None
         self._segment: Optional[_Segment] = None
         self._frames_in = 0
         check_available(self._config.estimation)
@@ -196,7 +197,7 @@ class Stabilizer:
     @property
     def frames_in(self) -> int:
         """Return how many frames were accepted: the index the next accepted frame gets."""
-        return self._frames_in
+        return self._frames_in + (self._waiting is not None)
 
     def configure(self, config: StabilizerConfig) -> List[StabilizedFrame]:
         """
@@ -227,7 +228,10 @@ class Stabilizer:
         """
         Add a gyro sample; frames that vision fails or rejects then move by the gyro.
 
-        Add the samples spanning a frame before pushing it. Without samples, nothing changes.
+        Add samples as they come, interleaved with the frames. While samples come (one within
+        a second of a frame's stamp), each frame is measured when the next one is pushed (or
+        at a flush), so the samples up to its stamp are in however late they arrive within a
+        frame: the output is one frame later. Without samples, nothing changes.
 
         :param stamp: the sample's IMU time in seconds (``imu.time_offset`` relates it to
             frame stamps)
@@ -247,6 +251,20 @@ class Stabilizer:
         :raises ValueError: when the image or stamp cannot be used (nothing is changed)
         """
         _check_input(image, stamp)
+        outputs = self._take_waiting()
+        if self._gyro.recent(stamp):
+            # Measured when the next frame comes, so the samples up to its stamp, which arrive
+            # after it, are in: live and recorded input then give the same result.
+            self._waiting = (image, stamp, tag)
+            return outputs
+        return outputs + self._take(image, stamp, tag)
+
+    def _take_waiting(self) -> List[StabilizedFrame]:
+        waiting, self._waiting = self._waiting, None
+        return [] if waiting is None else self._take(*waiting)
+
+    def _take(self, image: np.ndarray, stamp: float, tag: Any) -> List[StabilizedFrame]:
+        """Measure a frame and return the frames it completes."""
         self.stage_seconds = dict.fromkeys(STAGES, 0.0)
         outputs = self._break_segment_if_needed(image, stamp)
         start = time.perf_counter()
@@ -275,8 +293,8 @@ class Stabilizer:
 
         :return: the remaining frames, oldest first
         """
+        outputs = self._take_waiting()
         segment, self._segment = self._segment, None
-        outputs = []
         while segment is not None and segment.pending:
             outputs.append(self._emit(segment))
         return outputs

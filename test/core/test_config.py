@@ -5,10 +5,10 @@ import dataclasses
 import pytest
 
 from stabilizer_ros.core import (CompensationConfig, EstimationConfig, FreezeConfig,
-                                 IntentionConfig, parameter_specs, StabilizerConfig)
+                                 ImuConfig, IntentionConfig, parameter_specs, StabilizerConfig)
 
 SECTIONS = {'estimation': EstimationConfig, 'freeze': FreezeConfig,
-            'intention': IntentionConfig, 'compensation': CompensationConfig}
+            'intention': IntentionConfig, 'compensation': CompensationConfig, 'imu': ImuConfig}
 
 
 def value_of(config, name):

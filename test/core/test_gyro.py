@@ -149,3 +149,21 @@ def test_focal_length_parameter_stands_in_for_camera_info():
     outputs = run(short, gyro=True, config=config, intrinsics=False)
     assert not any(o.freeze.frozen for o in outputs) and \
         sum(o.step_source == 'gyro' for o in outputs) >= 14
+
+
+def test_late_samples_give_the_same_result(hard_flight):
+    """Samples arriving up to a frame period after their frame change nothing (one frame late)."""
+    stabilizer = Stabilizer(StabilizerConfig())
+    stabilizer.intrinsics = hard_flight.intrinsics
+    samples = list(hard_flight.imu)
+    outputs = []
+    latency = 0.9 / hard_flight.fps
+    for image, stamp in hard_flight:
+        while samples and samples[0][0] <= stamp - latency + hard_flight.imu_offset:
+            stabilizer.add_rate(samples[0][0], samples.pop(0)[1:])
+        outputs += stabilizer.push(image, stamp)
+    outputs += stabilizer.flush()
+    expected = run(hard_flight, gyro=True)
+    assert len(outputs) == len(expected) == len(hard_flight)
+    assert [o.step_source for o in outputs] == [o.step_source for o in expected]
+    assert all(np.array_equal(a.image, b.image) for a, b in zip(outputs, expected))
