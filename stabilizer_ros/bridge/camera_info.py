@@ -80,10 +80,16 @@ def _full_resolution(warp: np.ndarray, info: Any) -> np.ndarray:
     roi = info.roi
     if binning_x == binning_y == 1 and not roi.x_offset and not roi.y_offset:
         return warp
-    published_from_full = np.array([[1.0 / binning_x, 0.0, -roi.x_offset / binning_x],
-                                    [0.0, 1.0 / binning_y, -roi.y_offset / binning_y],
-                                    [0.0, 0.0, 1.0]])
+    published_from_full = _published_from_full(info)
     return np.linalg.inv(published_from_full) @ warp @ published_from_full
+
+
+def _published_from_full(info: Any) -> np.ndarray:
+    binning_x = max(int(info.binning_x), 1)
+    binning_y = max(int(info.binning_y), 1)
+    roi = info.roi
+    return np.array([[1.0 / binning_x, 0.0, -roi.x_offset / binning_x],
+                     [0.0, 1.0 / binning_y, -roi.y_offset / binning_y], [0.0, 0.0, 1.0]])
 
 
 def _rq(matrix: np.ndarray) -> tuple:
@@ -123,6 +129,14 @@ class CameraInfoBuffer:
         while len(self._by_stamp) > _KEPT:
             self._by_stamp.popitem(last=False)
 
+    def latest(self) -> Optional[Any]:
+        """
+        Return the last calibration received.
+
+        :return: a camera_info message, or None
+        """
+        return next(reversed(self._by_stamp.values())) if self._by_stamp else None
+
     def for_frame(self, stamp: float, width: int, height: int) -> Optional[Any]:
         """
         Return the calibration of a frame: the one with its stamp, else the latest received.
@@ -143,6 +157,19 @@ class CameraInfoBuffer:
                             f'{width}x{height}: no stabilized camera_info for it')
             return None
         return info
+
+
+def image_intrinsics(info: Any) -> Optional[np.ndarray]:
+    """
+    Return ``K`` in the pixels of the published image (after the ROI and binning).
+
+    :param info: a ``sensor_msgs/CameraInfo``
+    :return: 3x3 intrinsics, or None for an uncalibrated camera (``K`` all zero)
+    """
+    k = np.asarray(info.k, dtype=np.float64).reshape(3, 3)
+    if not np.any(k):
+        return None
+    return _published_from_full(info) @ k
 
 
 def published_size(info: Any) -> tuple:

@@ -8,16 +8,22 @@ an output that fails to publish leaves nothing behind.
 """
 
 from dataclasses import dataclass
-from typing import Any, List, Protocol
+from typing import Any, List, Optional, Protocol, Sequence
 
 import numpy as np
 
 from . import conversions
+from .camera_info import image_intrinsics, published_size
 from ..core import StabilizedFrame
 
 
 class FrameSink(Protocol):
     """What an :class:`ImageStream` pushes into: the core, or a run that wraps it."""
+
+    intrinsics: Optional[np.ndarray]
+
+    def add_rate(self, stamp: float, rate: Sequence[float]) -> bool:
+        """Add a gyro sample (see :meth:`core.Stabilizer.add_rate`)."""
 
     def push(self, image: np.ndarray, stamp: float, tag: Any = None) -> List[StabilizedFrame]:
         """Add a frame and return the completed ones (see :meth:`core.Stabilizer.push`)."""
@@ -65,23 +71,41 @@ class ImageStream:
         self._frozen_run = 0
         self._frozen_total = 0
 
-    def push(self, msg: Any, extra: Any = None) -> List[StreamFrame]:
+    def push(self, msg: Any, extra: Any = None, camera: Optional[Any] = None) -> List[StreamFrame]:
         """
         Stabilize one message.
 
         :param msg: a ``sensor_msgs`` Image or CompressedImage (rclpy's or rosbags' class)
         :param extra: anything the caller wants back with the output frame
+        :param camera: the camera's latest ``camera_info``, whose K the gyro uses, or None
         :return: the frames completed by it
         :raises conversions.BadImage: when the message gives no usable frame (nothing changes)
         """
         image, encoding = conversions.decode(msg, self._compressed, self.max_pixels)
         stamp = conversions.stamp_seconds(msg.header.stamp)
+        self._calibrate(camera, image.shape[1], image.shape[0])
         try:
             frames = self.sink.push(image, stamp, _Source(image, msg.header, encoding, extra))
         except ValueError as error:
             raise conversions.BadImage(conversions.RejectReason.REJECTED_BY_CORE,
                                        str(error)) from error
         return self.outputs(frames)
+
+    def add_imu(self, msg: Any) -> bool:
+        """
+        Hand a gyro sample to the core.
+
+        :param msg: a ``sensor_msgs/Imu`` (rclpy's or rosbags' class)
+        :return: False when the core refused it (not finite, or not after the last sample)
+        """
+        rate = msg.angular_velocity
+        return self.sink.add_rate(conversions.stamp_seconds(msg.header.stamp),
+                                  (rate.x, rate.y, rate.z))
+
+    def _calibrate(self, info: Optional[Any], width: int, height: int) -> None:
+        """Give the core the camera's K for the gyro, when its camera_info fits the images."""
+        fits = info is not None and published_size(info) == (width, height)
+        self.sink.intrinsics = image_intrinsics(info) if fits else None
 
     def flush(self) -> List[StreamFrame]:
         """

@@ -89,6 +89,15 @@ class Gyro:
         """
         return bool(self._stamps) and abs(stamp + self.time_offset - self._stamps[-1]) < within
 
+    def reaches(self, stamp: float) -> bool:
+        """
+        Tell whether a sample at or after a frame's time is in (so its interval can be integrated).
+
+        :param stamp: a frame stamp
+        :return: whether the last sample is at or after ``stamp`` in IMU time
+        """
+        return bool(self._stamps) and self._stamps[-1] >= stamp + self.time_offset
+
     def covers(self, start: float, end: float, max_gap: float = 0.05) -> bool:
         """
         Tell whether the samples span ``[start, end]`` (frame stamps) without a longer gap.

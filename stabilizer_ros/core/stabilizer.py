@@ -23,6 +23,8 @@ from .path import relative_paths, StepWindow
 STAGES = ('prepare', 'estimate', 'filter', 'warp')
 # The reported path and intention start again from the identity every this many frames.
 REFERENCE_SPAN = 300
+# Frames that may wait for the gyro samples up to their stamp before they are measured.
+MAX_GYRO_WAIT = 3
 # A failed or rejected frame steps the path by the mean of this many last kept steps.
 PREDICTION_STEPS = 5
 
@@ -182,7 +184,8 @@ class Stabilizer:
         self._gyro = Gyro(camera_from_imu(imu), imu.time_offset)
         # The camera's K for the gyro's image motion (its camera_info); None: the focal length.
         self.intrinsics: Optional[np.ndarray] = None
-        self._waiting: Optional[Tuple[np.ndarray, float, Any]] = None
+        # Frames waiting for the gyro samples up to their stamp (none without a gyro).
+        self._waiting: Deque[Tuple[np.ndarray, float, Any]] = deque()
         self._segment: Optional[_Segment] = None
         self._frames_in = 0
         check_available(self._config.estimation)
@@ -197,7 +200,7 @@ class Stabilizer:
     @property
     def frames_in(self) -> int:
         """Return how many frames were accepted: the index the next accepted frame gets."""
-        return self._frames_in + (self._waiting is not None)
+        return self._frames_in + len(self._waiting)
 
     def configure(self, config: StabilizerConfig) -> List[StabilizedFrame]:
         """
@@ -229,9 +232,10 @@ class Stabilizer:
         Add a gyro sample; frames that vision fails or rejects then move by the gyro.
 
         Add samples as they come, interleaved with the frames. While samples come (one within
-        a second of a frame's stamp), each frame is measured when the next one is pushed (or
-        at a flush), so the samples up to its stamp are in however late they arrive within a
-        frame: the output is one frame later. Without samples, nothing changes.
+        a second of a frame's stamp), a frame is measured at the first push (or flush) that
+        finds the samples up to its stamp in, waiting at most :data:`MAX_GYRO_WAIT` frames:
+        live and recorded input then give the same result for samples up to that late.
+        Without samples, nothing changes.
 
         :param stamp: the sample's IMU time in seconds (``imu.time_offset`` relates it to
             frame stamps)
@@ -251,17 +255,19 @@ class Stabilizer:
         :raises ValueError: when the image or stamp cannot be used (nothing is changed)
         """
         _check_input(image, stamp)
-        outputs = self._take_waiting()
-        if self._gyro.recent(stamp):
-            # Measured when the next frame comes, so the samples up to its stamp, which arrive
-            # after it, are in: live and recorded input then give the same result.
-            self._waiting = (image, stamp, tag)
-            return outputs
-        return outputs + self._take(image, stamp, tag)
+        self._waiting.append((image, stamp, tag))
+        outputs = []
+        while self._waiting and (len(self._waiting) > MAX_GYRO_WAIT or
+                                 not self._gyro.recent(stamp) or
+                                 self._gyro.reaches(self._waiting[0][1])):
+            outputs += self._take(*self._waiting.popleft())
+        return outputs
 
     def _take_waiting(self) -> List[StabilizedFrame]:
-        waiting, self._waiting = self._waiting, None
-        return [] if waiting is None else self._take(*waiting)
+        outputs = []
+        while self._waiting:
+            outputs += self._take(*self._waiting.popleft())
+        return outputs
 
     def _take(self, image: np.ndarray, stamp: float, tag: Any) -> List[StabilizedFrame]:
         """Measure a frame and return the frames it completes."""
@@ -293,8 +299,11 @@ class Stabilizer:
 
         :return: the remaining frames, oldest first
         """
-        outputs = self._take_waiting()
+        return self._take_waiting() + self._end_segment()
+
+    def _end_segment(self) -> List[StabilizedFrame]:
         segment, self._segment = self._segment, None
+        outputs = []
         while segment is not None and segment.pending:
             outputs.append(self._emit(segment))
         return outputs
@@ -310,7 +319,7 @@ class Stabilizer:
         outputs = []
         if reason is not None:
             self.segment_breaks[reason] += 1
-            outputs = self.flush()
+            outputs = self._end_segment()
         if self._segment is None:
             self._segment = _Segment(self._config, image, self._frames_in)
         return outputs

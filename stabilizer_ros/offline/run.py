@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any, Callable, Dict, List, Optional
+from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -40,6 +40,25 @@ class OfflineRun:
         self.per_frame: List[Dict[str, Any]] = []
         self.seconds: List[float] = []
         self._frames = []
+
+    @property
+    def intrinsics(self) -> Optional[np.ndarray]:
+        """Return the camera's K the gyro's image motion uses (see ``Stabilizer.intrinsics``)."""
+        return self.stabilizer.intrinsics
+
+    @intrinsics.setter
+    def intrinsics(self, value: Optional[np.ndarray]) -> None:
+        self.stabilizer.intrinsics = value
+
+    def add_rate(self, stamp: float, rate: Sequence[float]) -> bool:
+        """
+        Add a gyro sample (see :meth:`stabilizer_ros.core.Stabilizer.add_rate`).
+
+        :param stamp: IMU time in seconds
+        :param rate: angular rate in the IMU frame, rad/s
+        :return: whether it was kept
+        """
+        return self.stabilizer.add_rate(stamp, rate)
 
     def push(self, image: np.ndarray, stamp: float, tag: Any = None) -> List[StabilizedFrame]:
         """
