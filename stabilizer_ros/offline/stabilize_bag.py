@@ -46,6 +46,7 @@ ROSBAGS_CLASSES = MessageClasses(
     key_value=_T['diagnostic_msgs/msg/KeyValue'], camera_info=_T['sensor_msgs/msg/CameraInfo'],
     image_data=np.array)
 CAMERA_INFO_TYPE = 'sensor_msgs/msg/CameraInfo'
+IMU_TYPE = 'sensor_msgs/msg/Imu'
 COMPRESSED_TYPE = 'sensor_msgs/msg/CompressedImage'
 OUTPUT_TYPES = {'image': 'sensor_msgs/msg/Image', 'camera_info': CAMERA_INFO_TYPE,
                 **dict.fromkeys(MOTION_TOPICS, 'geometry_msgs/msg/TransformStamped'),
@@ -109,7 +110,7 @@ class BagStabilizer:
 
     def __init__(self, reader: Reader, writer: Writer, topic: str, msgtype: str,
                  settings: Settings, video: Optional[SideBySide],
-                 compressed: bool = False) -> None:
+                 compressed: bool = False, imu_topic: Optional[str] = None) -> None:
         """
         Register the output connections.
 
@@ -120,9 +121,12 @@ class BagStabilizer:
         :param settings: the stabilizer settings
         :param video: side-by-side writer, or None
         :param compressed: also write the compressed image topic
+        :param imu_topic: the gyro's ``sensor_msgs/Imu`` topic, or None
         """
         self._reader, self._writer = reader, writer
         self._topic, self._msgtype = topic, msgtype
+        self._imu_topic = imu_topic
+        self.imu_samples = self.imu_refused = 0
         self._video = video
         self.run = OfflineRun(settings.core)
         self._stream = ImageStream(self.run, msgtype.endswith('CompressedImage'),
@@ -164,6 +168,8 @@ class BagStabilizer:
                 progress.update(done)
             elif connection.topic == self._camera_info_topic:
                 self._keep_camera_info(raw)
+            elif connection.topic == self._imu_topic:
+                self._add_imu(raw)
 
     def finish(self) -> None:
         """Flush the frames still held and write them."""
@@ -176,11 +182,24 @@ class BagStabilizer:
             self._reject(RejectReason.CORRUPT, f'cannot deserialize: {error}')
             return
         try:
-            frames = self._stream.push(msg, extra=timestamp)
+            frames = self._stream.push(msg, extra=timestamp, camera=self.cameras.latest())
         except BadImage as error:
             self._reject(error.reason, str(error))
             return
         self._write(frames)
+
+    def _add_imu(self, raw: bytes) -> None:
+        try:
+            msg = TYPESTORE.deserialize_cdr(raw, IMU_TYPE)
+        except Exception as error:  # noqa: B902, any decoding failure means a corrupt message
+            self._warn_once('corrupt_imu', f'skipped a corrupt message on {self._imu_topic}: '
+                            f'{error}')
+            return
+        self.imu_samples += 1
+        if not self._stream.add_imu(msg):
+            self.imu_refused += 1
+            self._warn_once('imu_refused', f'refused a gyro sample on {self._imu_topic}: not '
+                            'finite, or not after the last one')
 
     def _keep_camera_info(self, raw: bytes) -> None:
         try:
@@ -257,7 +276,8 @@ def _copy_connection(writer: Writer, connection: Any) -> Any:
 def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
                   settings: Optional[Settings] = None, storage: str = 'sqlite3',
                   video: Optional[Path] = None, overwrite: bool = False,
-                  progress_stream: Any = sys.stderr, compressed: bool = False) -> Dict[str, Any]:
+                  progress_stream: Any = sys.stderr, compressed: bool = False,
+                  imu_topic: Optional[str] = None) -> Dict[str, Any]:
     """
     Stabilize one image topic of a bag into a new ROS 2 bag.
 
@@ -270,6 +290,7 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
     :param overwrite: replace an existing destination
     :param progress_stream: where the progress bar goes (shown only on a terminal)
     :param compressed: also write the compressed image topic (``<image>/compressed``)
+    :param imu_topic: a ``sensor_msgs/Imu`` topic whose gyro helps where vision fails, or None
     :return: the report (see :meth:`stabilizer_ros.offline.run.OfflineRun.report`)
     :raises ToolError: on a missing input or one that is not a bag, an output that is, holds
         or lies in the input, an existing output, or a bad topic choice
@@ -289,6 +310,7 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
         folder = _as_ros2(source, Path(scratch))
         with _open_bag(folder, source) as reader:
             chosen, msgtype = pick_topic(reader.connections, topic)
+            _check_imu_topic(reader.connections, imu_topic)
             if destination.is_dir():
                 shutil.rmtree(destination)
             elif destination.exists():
@@ -302,7 +324,7 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
             writer.open()
             try:
                 job = BagStabilizer(reader, writer, chosen, msgtype,
-                                    settings or Settings(), side, compressed)
+                                    settings or Settings(), side, compressed, imu_topic)
                 with _stop_on_sigint(job):
                     job.process(progress)
                 job.finish()
@@ -315,8 +337,22 @@ def stabilize_bag(source: Path, destination: Path, topic: Optional[str] = None,
     report.update(source=f'{source} {chosen}', topic=chosen,
                   output_topics=job.output_topics,
                   camera_info_mismatched=job.cameras.mismatched)
+    if imu_topic is not None:
+        report.update(imu_topic=imu_topic, imu_samples=job.imu_samples,
+                      imu_refused=job.imu_refused)
     _report_compression(report, job, chosen)
     return report
+
+
+def _check_imu_topic(connections: Sequence[Any], imu_topic: Optional[str]) -> None:
+    if imu_topic is None:
+        return
+    types = {c.msgtype for c in connections if c.topic == imu_topic}
+    if types != {IMU_TYPE}:
+        found = ', '.join(sorted({c.topic for c in connections if c.msgtype == IMU_TYPE}))
+        what = f'is {", ".join(sorted(types))}' if types else 'is not in the bag'
+        raise ToolError(f'--imu-topic {imu_topic} {what}, not sensor_msgs/msg/Imu; Imu topics: '
+                        f'{found or "none"}')
 
 
 def _report_compression(report: Dict[str, Any], job: BagStabilizer, topic: str) -> None:
@@ -414,6 +450,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         help='also write <stabilized image>/compressed (CompressedImage, '
                         'encoded by the parameters compressed_format, compressed_jpeg_quality '
                         'and compressed_png_level)')
+    parser.add_argument('--imu-topic', metavar='TOPIC',
+                        help='a sensor_msgs/Imu topic: its gyro moves the frames vision fails '
+                        'on (parameters imu.*)')
     parser.add_argument('--max-image-pixels', type=int_type(256), metavar='N',
                         help='refuse images of more pixels, before decoding (default: the '
                         'parameter max_image_pixels, 40000000)')
@@ -425,8 +464,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     return run_tool(
         'stabilize_bag', lambda settings: stabilize_bag(
             args.input, args.output, args.topic, settings.with_values(limit), args.storage,
-            args.video,
-            args.overwrite, compressed=args.compressed), args.params_file, args.report, args.plot,
+            args.video, args.overwrite, compressed=args.compressed,
+            imu_topic=args.imu_topic), args.params_file, args.report, args.plot,
         lambda report: f'{args.input} {report["topic"]} -> {args.output}')
 
 

@@ -21,7 +21,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
-from sensor_msgs.msg import CameraInfo, CompressedImage, Image
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, Imu
 
 from .intake import Intake, RateLimitedLog
 from .parameters import descriptor
@@ -34,9 +34,11 @@ from ..bridge.settings import all_specs, NODE_NAME, Settings
 from ..bridge.stream import ImageStream, StreamFrame
 from ..core import Stabilizer
 from ..core.estimation import check_available
+from ..core.stabilizer import StepSource
 
 _WAITING_INTERVAL = 5.0  # seconds between the lines saying what input the node waits for
 _ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last frames
+_IMU_DEPTH = 1000  # 2.5 s at 400 Hz between two takes of the executor
 _SMALL_DEPTH = 1000  # history of the per-frame motion and freeze topics: 3 s at 300 fps
 _JOIN_TIMEOUT = 30.0  # seconds for the worker to finish the queue at shutdown
 _PACING_BOUND = 2.0  # seconds the paced frames may take to leave at shutdown
@@ -93,6 +95,10 @@ class StabilizerNode(Node):
         self._camera_info_sub = self.create_subscription(
             CameraInfo, self._camera_info_topic, self._on_camera_info,
             QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._imu_sub = self.create_subscription(
+            Imu, 'imu', self._on_imu,
+            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=_IMU_DEPTH,
                        reliability=ReliabilityPolicy.BEST_EFFORT))
         self._waiting_logged: Optional[float] = None
         # Steady timers: with use_sim_time and no /clock yet, ROS-time timers would never fire.
@@ -221,6 +227,11 @@ class StabilizerNode(Node):
         with self._intake.lock:
             self._cameras.add(msg)
 
+    def _on_imu(self, msg: Any) -> None:
+        with self._intake.lock:
+            self._intake.imu.append(msg)
+            self._intake.imu_in += 1
+
     def _on_image(self, msg: Any) -> None:
         if self._intake.put(msg):
             self._log.warning('dropped', 'processing is behind: dropped the oldest waiting '
@@ -278,14 +289,29 @@ class StabilizerNode(Node):
     def _process(self, msg: Any) -> None:
         start = time.perf_counter()
         outputs = self._apply_settings()
+        self._hand_over_imu()
+        with self._intake.lock:
+            camera = self._cameras.latest()
         try:
-            outputs += self._stream.push(msg)
+            outputs += self._stream.push(msg, camera=camera)
         except conversions.BadImage as error:
             self._count_rejected(error.reason, str(error))
         self._publish_frames(outputs)
         with self._intake.lock:
             self._intake.processing.append(time.perf_counter() - start)
             self._intake.segment_breaks = dict(self._stabilizer.segment_breaks)
+
+    def _hand_over_imu(self) -> None:
+        """Give the core the gyro samples that came since the last frame, in arrival order."""
+        with self._intake.lock:
+            samples = list(self._intake.imu)
+            self._intake.imu.clear()
+        refused = sum(not self._stream.add_imu(sample) for sample in samples)
+        if refused:
+            with self._intake.lock:
+                self._intake.imu_refused += refused
+            self._log.warning('imu', f'refused {refused} gyro sample(s): not finite, or not '
+                              'after the last one (out of order or repeated stamps)')
 
     # -- output ---------------------------------------------------------------------------
 
@@ -315,6 +341,7 @@ class StabilizerNode(Node):
         with self._intake.lock:
             self._intake.frames_out += 1
             self._intake.frozen = item.frozen_total
+            self._intake.frames_gyro += item.frame.step_source == StepSource.GYRO
             mismatched = self._cameras.mismatched
             camera = self._cameras.for_frame(item.frame.stamp, *_size(item.frame.image))
             if self._cameras.mismatched > mismatched:
@@ -364,6 +391,8 @@ class StabilizerNode(Node):
                 'frames_rejected': str(sum(stats.rejected.values())),
                 'frames_compressed': str(stats.compressed),
                 'compression_failed': str(stats.compression_failed),
+                'imu_samples': str(stats.imu_in), 'imu_refused': str(stats.imu_refused),
+                'frames_gyro': str(stats.frames_gyro),
             }
             values.update({f'rejected.{reason}': str(count)
                            for reason, count in sorted(stats.rejected.items())})

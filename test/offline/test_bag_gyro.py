@@ -1,0 +1,48 @@
+"""stabilize_bag --imu-topic on a recorded rotating flight: the gyro where vision fails."""
+
+from collections import Counter
+
+import pytest
+from stabilizer_ros.cli import ToolError
+from stabilizer_ros.evaluation.gyro_flight import RotationFlight, Stretch
+from stabilizer_ros.offline import stabilize_bag as bag_tool
+from stabilizer_ros.offline.flight_bag import IMAGE_TOPIC, IMU_TOPIC, write_flight_bag
+
+
+@pytest.fixture(scope='module')
+def flight_bag(tmp_path_factory):
+    """Record a flight with a featureless stretch and a fast yaw, its gyro 15 ms ahead."""
+    flight = RotationFlight(seconds=4.0, imu_offset=0.015, stretches=[
+        Stretch('featureless', 1.0, 0.8), Stretch('fast_yaw', 2.4, 0.8)])
+    path = tmp_path_factory.mktemp('flight') / 'bag'
+    write_flight_bag(flight, path)
+    return flight, path
+
+
+def frozen_by_stretch(flight: RotationFlight, report: dict) -> Counter:
+    """Count the frozen frames of a report by the stretch they lie in."""
+    return Counter(flight.in_stretch(item['index']) for item in report['frozen'])
+
+
+def test_gyro_topic_keeps_every_frame_vision_loses(flight_bag, tmp_path):
+    """Without --imu-topic the stretches freeze; with it, none does, and the report says so."""
+    flight, path = flight_bag
+    alone = bag_tool.stabilize_bag(path, tmp_path / 'alone', IMAGE_TOPIC)
+    settings = bag_tool.Settings().with_values({'imu.time_offset': 0.015})
+    helped = bag_tool.stabilize_bag(path, tmp_path / 'helped', IMAGE_TOPIC, settings,
+                                    imu_topic=IMU_TOPIC)
+    assert frozen_by_stretch(flight, alone)['featureless'] >= 20
+    assert frozen_by_stretch(flight, helped) == Counter()
+    assert helped['frames'] == alone['frames'] == len(flight)
+    assert helped['imu_samples'] > 1500 and helped['imu_refused'] == 0
+    steps = Counter(frame['step_source'] for frame in helped['per_frame'])
+    assert steps['gyro'] >= 24
+
+
+def test_wrong_imu_topic_is_a_clear_error(flight_bag, tmp_path):
+    """An --imu-topic that is missing or not Imu names the Imu topics there are."""
+    _, path = flight_bag
+    with pytest.raises(ToolError, match=r'not in the bag.*Imu topics: /imu'):
+        bag_tool.stabilize_bag(path, tmp_path / 'a', IMAGE_TOPIC, imu_topic='/imu_typo')
+    with pytest.raises(ToolError, match='is sensor_msgs/msg/Image, not sensor_msgs/msg/Imu'):
+        bag_tool.stabilize_bag(path, tmp_path / 'b', IMAGE_TOPIC, imu_topic=IMAGE_TOPIC)
