@@ -1,7 +1,7 @@
 """Compensation: warp the delayed frame by the correction, hiding or filling the borders."""
 
 import math
-from typing import Any, Tuple
+from typing import Tuple
 
 import cv2
 import numpy as np
@@ -88,13 +88,13 @@ class Compensator:
         theta_bound = _ROTATION_SHARE * min(margin_x * zoom / half_height,
                                             margin_y * zoom / half_width)
 
-        def translation(log_scale: Any, theta: Any) -> Tuple[Any, Any]:
-            scale, cos, sin = np.exp(log_scale), np.cos(theta), np.abs(np.sin(theta))
+        def translation(log_scale: float, theta: float) -> Tuple[float, float]:
+            scale, cos, sin = math.exp(log_scale), math.cos(theta), abs(math.sin(theta))
             room_x = scale * seen_width - (half_width * cos + half_height * sin) / zoom
             room_y = scale * seen_height - (half_width * sin + half_height * cos) / zoom
             determinant = cos * cos - sin * sin
-            return (np.maximum(0.0, (cos * room_x - sin * room_y) / determinant),
-                    np.maximum(0.0, (cos * room_y - sin * room_x) / determinant))
+            return (max(0.0, (cos * room_x - sin * room_y) / determinant),
+                    max(0.0, (cos * room_y - sin * room_x) / determinant))
 
         return Tube(scale_bound, theta_bound, translation)
 

@@ -2,9 +2,8 @@
 
 from dataclasses import dataclass
 import functools
-from typing import Any, Callable, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
-import cv2
 import numpy as np
 
 from .config import IntentionConfig
@@ -57,13 +56,12 @@ class Tube:
     How far the correction of a frame may reach before the output shows what the input lacks.
 
     ``log_scale`` and ``theta`` bound the correction's zoom and roll; ``translation`` gives
-    the bound on ``|tx|`` and ``|ty|`` once the zoom and roll of the correction are known
-    (numbers or arrays of them).
+    the bound on ``|tx|`` and ``|ty|`` once the zoom and roll of the correction are known.
     """
 
     log_scale: float
     theta: float
-    translation: Callable[[Any, Any], Tuple[Any, Any]]
+    translation: Callable[[float, float], Tuple[float, float]]
 
 
 class CropAwareIntention:
@@ -98,12 +96,15 @@ class CropAwareIntention:
         first = _differences(self.horizon, (-1.0, 1.0))
         second = _differences(self.horizon, (1.0, -2.0, 1.0))
         quadratic = _VELOCITY * first.T @ first + _ACCELERATION * second.T @ second
-        self._system = quadratic[2:, 2:] + _FOLLOW * np.eye(self.horizon)
-        self._inverse = np.linalg.inv(self._system)
-        self._coupling = quadratic[2:, :2].T.copy()
+        system = quadratic[2:, 2:] + _FOLLOW * np.eye(self.horizon)
+        inverse = np.linalg.inv(system)
+        # The free solution, frame-major, from the horizon's target and then the two past
+        # frames: inverse @ (follow * target - coupling @ past).
+        self._free = np.hstack((_FOLLOW * inverse, -inverse @ quadratic[2:, :2]))
+        self._inverse_rows = inverse.tolist()
         self._trend = _line_end_weights(self.horizon)
         self._tube: Optional[Tube] = None
-        self._tube_unit = np.ones(4)
+        self._tube_unit = [1.0] * 4
 
     def intention(self, paths: np.ndarray, position: int, past: np.ndarray,
                   tube: Tube) -> np.ndarray:
@@ -119,66 +120,75 @@ class CropAwareIntention:
             correction, since the path of the frame is zero
         """
         unit = self._unit(tube)
-        target = (self._target(paths, position) / unit).T
-        trend, slope = self._trend @ target.T
-        band = np.minimum(np.maximum(1.0 - _PAN_NARROWING * self.horizon * np.abs(slope),
-                                     _END_BAND), 1.0)
-        free = (_FOLLOW * target - (past / unit).T @ self._coupling) @ self._inverse
-        solution = np.empty_like(free)
-        solution[:2] = self._inside(free[:2], target[:2], 1.0, trend[:2], band[:2])
-        zoom_roll = (solution[:2] - target[:2]) * unit[:2, None]
-        room = np.array(tube.translation(*zoom_roll)) / unit[2:, None]
-        solution[2:] = self._inside(free[2:], target[2:], room, trend[2:], band[2:])
-        return solution[:, 0] * unit
+        target = self._target(paths, position)
+        free = (self._free @ np.concatenate((target, past))).T.tolist()
+        (trend, slope), targets = (self._trend @ target).tolist(), target.T.tolist()
+        narrowing = _PAN_NARROWING * self.horizon
+        ends = [(end, width * min(max(1.0 - narrowing * abs(rate) / width, _END_BAND), 1.0))
+                for end, rate, width in zip(trend, slope, unit)]
+        zoom, roll = (self._inside(free[row], targets[row], [unit[row]] * self.horizon,
+                                   *ends[row]) for row in (0, 1))
+        rooms = list(zip(*(tube.translation(zoom_value - zoom_target, roll_value - roll_target)
+                           for zoom_value, zoom_target, roll_value, roll_target
+                           in zip(zoom, targets[0], roll, targets[1]))))
+        tx, ty = (self._inside(free[row], targets[row], rooms[row - 2], *ends[row])
+                  for row in (2, 3))
+        return np.array((zoom[0], roll[0], tx[0], ty[0]))
 
-    def _unit(self, tube: Tube) -> np.ndarray:
+    def _unit(self, tube: Tube) -> List[float]:
         """Return the tube's half-widths, the unit of each parameter (kept per tube)."""
         if tube is not self._tube:
             # A tube of zero width (no zoom to crop) pins the intention to the path.
-            self._tube, self._tube_unit = tube, np.maximum(
-                np.array((tube.log_scale, tube.theta, *tube.translation(0.0, 0.0))),
-                _NARROWEST_TUBE)
+            self._tube, self._tube_unit = tube, [
+                max(width, _NARROWEST_TUBE)
+                for width in (tube.log_scale, tube.theta, *tube.translation(0.0, 0.0))]
         return self._tube_unit
 
-    def _inside(self, free: np.ndarray, target: np.ndarray, room: Any, trend: np.ndarray,
-                band: np.ndarray) -> np.ndarray:
+    def _inside(self, free: List[float], target: List[float], room: Sequence[float],
+                trend: float, band: float) -> List[float]:
         """
-        Keep some parameters' free solution (rows of ``free``) inside their tube.
+        Keep one parameter's free solution over the horizon inside its tube.
 
         Each frame's value stays within ``room`` of the target; the last frame's also within
-        ``band`` of the trend. Rows that leave are solved again with frames pinned to the
-        wall (:meth:`_pinned`).
+        ``band`` of the trend. A solution that leaves is solved again with frames pinned to
+        the wall (:meth:`_pinned`). The rows are short, so plain Python beats array calls.
         """
-        low, high = target - room, target + room
-        low[:, -1] = np.minimum(np.maximum(low[:, -1], trend - band), high[:, -1])
-        high[:, -1] = np.maximum(np.minimum(high[:, -1], trend + band), low[:, -1])
-        solution = free.copy()
-        for row in np.flatnonzero(((free < low) | (free > high)).any(axis=1)):
-            solution[row] = self._pinned(free[row], low[row], high[row])
-        return np.minimum(np.maximum(solution, low), high)
+        low = [value - width for value, width in zip(target, room)]
+        high = [value + width for value, width in zip(target, room)]
+        low[-1] = min(max(low[-1], trend - band), high[-1])
+        high[-1] = max(min(high[-1], trend + band), low[-1])
+        if all(lo <= value <= hi for lo, value, hi in zip(low, free, high)):
+            return free
+        return [min(max(value, lo), hi)
+                for lo, value, hi in zip(low, self._pinned(free, low, high), high)]
 
-    def _pinned(self, free: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray:
-        pinned = np.zeros(self.horizon, dtype=bool)
-        walls = np.zeros(self.horizon)
+    def _pinned(self, free: List[float], low: List[float], high: List[float]) -> List[float]:
+        """
+        Solve one row again with frames pinned to the wall they leave by, until none leaves.
+
+        Each round pins the frames at least :data:`_PIN_SHARE` as far outside as the furthest
+        one. The rows are short, so plain Python beats array calls here.
+        """
+        inverse = self._inverse_rows
+        walls: Dict[int, float] = {}
         solution = free
         for _ in range(self.horizon):
-            below, above = low - solution, solution - high
-            outside = np.maximum(below, above)
-            worst = outside.max()
+            outside = [max(lo - value, value - hi)
+                       for lo, value, hi in zip(low, solution, high)]
+            worst = max(outside)
             if worst <= 1e-12:
                 break
-            added = outside >= _PIN_SHARE * worst
-            pinned |= added
-            walls[added] = np.where(below[added] > 0, low[added], high[added])
-            indices = np.flatnonzero(pinned)
-            columns = self._inverse[:, indices]
-            shift = walls[indices] - free[indices]
-            if len(indices) == 1:
-                solution = free + columns[:, 0] * (shift[0] / columns[indices[0], 0])
-            else:
-                fixed = cv2.solve(columns[indices], shift.reshape(-1, 1),
-                                  flags=cv2.DECOMP_LU)[1]
-                solution = free + columns @ fixed.ravel()
+            for frame, distance in enumerate(outside):
+                if distance >= _PIN_SHARE * worst:
+                    walls[frame] = low[frame] if solution[frame] < low[frame] else high[frame]
+            frames = list(walls)
+            weights = _solve([[inverse[i][j] for j in frames] for i in frames],
+                             [walls[i] - free[i] for i in frames])
+            solution = free
+            for weight, frame in zip(weights, frames):
+                # The inverse is symmetric: its row is the pinned frame's column.
+                solution = [value + weight * column
+                            for value, column in zip(solution, inverse[frame])]
         return solution
 
     def _target(self, paths: np.ndarray, position: int) -> np.ndarray:
@@ -232,3 +242,24 @@ def _line_end(paths: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
     """Fit a line through consecutive rows; return its value at the last row and its slope."""
     end, slope = _line_end_weights(len(paths)) @ paths
     return end, slope
+
+
+def _solve(matrix: List[List[float]], rhs: List[float]) -> List[float]:
+    """Solve a small symmetric positive definite system by Gaussian elimination, in place."""
+    size = len(rhs)
+    for pivot in range(size):
+        row = matrix[pivot]
+        for below in range(pivot + 1, size):
+            factor = matrix[below][pivot] / row[pivot]
+            if factor:
+                other = matrix[below]
+                for column in range(pivot, size):
+                    other[column] -= factor * row[column]
+                rhs[below] -= factor * rhs[pivot]
+    result = [0.0] * size
+    for pivot in range(size - 1, -1, -1):
+        row = matrix[pivot]
+        total = rhs[pivot] - sum(row[column] * result[column]
+                                 for column in range(pivot + 1, size))
+        result[pivot] = total / row[pivot]
+    return result

@@ -67,14 +67,13 @@ def relative_paths(log_a: np.ndarray, b: np.ndarray, reference: int) -> np.ndarr
     :param reference: the row the paths are relative to
     :return: Nx4 float64 ``(log_scale, theta, tx, ty)``
     """
-    log_a, b = log_a.copy(), b.copy()
-    log_a[0] = b[0] = 0.0
-    log_path = np.cumsum(log_a)
-    scale = np.exp(log_path)
-    offset = scale * np.cumsum(b / scale)
-    log_relative = log_path - log_path[reference]
-    offset_relative = offset - (scale / scale[reference]) * offset[reference]
-    result = np.empty((len(log_a), 4))
-    result[:, 0], result[:, 1] = log_relative.real, log_relative.imag
-    result[:, 2], result[:, 3] = offset_relative.real, offset_relative.imag
-    return result
+    # The first step cancels out of every relative path, so it needs no zeroing; and the
+    # offsets, summed in the reference's frame, never meet a scale from outside the window.
+    log_path = np.add.accumulate(log_a)
+    log_relative = log_path - log_path[reference:reference + 1]
+    scale = np.exp(log_relative)
+    offsets = np.add.accumulate(b / scale)
+    result = np.empty((len(log_a), 2), dtype=np.complex128)
+    result[:, 0] = log_relative
+    result[:, 1] = scale * (offsets - offsets[reference:reference + 1])
+    return result.view(np.float64)

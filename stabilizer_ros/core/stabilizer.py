@@ -1,5 +1,6 @@
 """The streaming stabilizer: one output frame per input frame, ``window_after`` frames late."""
 
+import cmath
 from collections import Counter, deque
 from dataclasses import dataclass
 from enum import StrEnum
@@ -108,7 +109,8 @@ class _Segment:
         self.smoother = CropAwareIntention(intention) \
             if intention.filter == 'crop_aware' else None
         self.steps = StepWindow(window_size(intention))
-        self.corrections: Deque[Motion] = deque(maxlen=_PAST)
+        # The last corrections output, as ``(log_scale + i theta, tx + i ty)``.
+        self.corrections: Deque[Tuple[complex, complex]] = deque(maxlen=_PAST)
         self.kept_steps: Deque[np.ndarray] = deque(maxlen=PREDICTION_STEPS)
         self.pending: Deque[_Pending] = deque()
         self.reference = first_index
@@ -303,7 +305,8 @@ class Stabilizer:
         # The frame's own path is the identity, so its intention is the wanted correction.
         wanted = Motion.from_vector(intended)
         correction, warp = segment.compensator.warp_for(wanted)
-        segment.corrections.append(correction)
+        segment.corrections.append((complex(math.log(correction.scale), correction.theta),
+                                    complex(correction.tx, correction.ty)))
         filtered = time.perf_counter()
         image = segment.compensator.apply(frame.image, warp)
         self.stage_seconds['filter'] += filtered - start
@@ -333,16 +336,19 @@ def _past(segment: _Segment, paths: np.ndarray, position: int) -> np.ndarray:
     """
     Return the intention of the frames output before ``position``, relative to it.
 
-    Where fewer frames were output, the earliest known one stands for those before it (at the
-    start of a stream: the frame itself, unmoved).
+    Each is the frame's path followed by its correction, composed as the complex maps of
+    :mod:`.path`. Where fewer frames were output, the earliest known one stands for those
+    before it (at the start of a stream: the frame itself, unmoved).
     """
     past = []
-    corrections = list(segment.corrections)
+    corrections = segment.corrections
     for back in range(min(_PAST, position), 0, -1):
         log_scale, theta, tx, ty = paths[position - back].tolist()
         if back <= len(corrections):
-            path = Motion(math.exp(log_scale), theta, tx, ty).then(corrections[-back])
-            log_scale, theta, tx, ty = math.log(path.scale), path.theta, path.tx, path.ty
+            log_a, b = corrections[-back]
+            log_path = complex(log_scale, theta) + log_a
+            offset = cmath.exp(log_a) * complex(tx, ty) + b
+            log_scale, theta, tx, ty = log_path.real, log_path.imag, offset.real, offset.imag
         past.append((log_scale, theta, tx, ty))
     if not past:
         past.append((0.0, 0.0, 0.0, 0.0))
