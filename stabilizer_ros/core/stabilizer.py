@@ -111,6 +111,7 @@ class _Segment:
         self.steps = StepWindow(window_size(intention))
         # The last corrections output, as ``(log_scale + i theta, tx + i ty)``.
         self.corrections: Deque[Tuple[complex, complex]] = deque(maxlen=_PAST)
+        self.repeating = False  # whether the last frame output repeated the one before
         self.kept_steps: Deque[np.ndarray] = deque(maxlen=PREDICTION_STEPS)
         self.pending: Deque[_Pending] = deque()
         self.reference = first_index
@@ -299,6 +300,9 @@ class Stabilizer:
         paths = segment.steps.paths(position)
         if segment.smoother is None:
             intended = intention_at(paths, position, self._config.intention)
+        elif _holds(segment, frame):
+            log_a, b = segment.corrections[-1]
+            intended = (log_a.real, log_a.imag, b.real, b.imag)
         else:
             intended = segment.smoother.intention(
                 paths, position, _past(segment, paths, position), segment.compensator.tube)
@@ -307,6 +311,7 @@ class Stabilizer:
         correction, warp = segment.compensator.warp_for(wanted)
         segment.corrections.append((complex(math.log(correction.scale), correction.theta),
                                     complex(correction.tx, correction.ty)))
+        segment.repeating = frame.freeze.reason == FreezeReason.REPEATED
         filtered = time.perf_counter()
         image = segment.compensator.apply(frame.image, warp)
         self.stage_seconds['filter'] += filtered - start
@@ -330,6 +335,20 @@ def _path_step(segment: _Segment, estimate: MotionEstimate,
     if not segment.kept_steps:
         return IDENTITY, StepSource.IDENTITY
     return Motion.from_vector(np.mean(segment.kept_steps, axis=0)), StepSource.PREDICTED
+
+
+def _holds(segment: _Segment, frame: _Pending) -> bool:
+    """
+    Tell whether a frame keeps the last correction: it repeats the picture, within a freeze.
+
+    The camera stopped sending new pictures, so the output stops too (the path did not move,
+    so the last correction still holds) instead of moving on through the freeze. A lone
+    repeat, as a frame-rate conversion inserts, is smoothed over like any other frame.
+    """
+    if frame.freeze.reason != FreezeReason.REPEATED or not segment.corrections:
+        return False
+    following = segment.pending[0].freeze.reason if segment.pending else None
+    return segment.repeating or following == FreezeReason.REPEATED
 
 
 def _past(segment: _Segment, paths: np.ndarray, position: int) -> np.ndarray:

@@ -360,16 +360,15 @@ def test_stage_seconds_count_frames_flushed_by_a_segment_break(shaky_small_frame
     assert stabilizer.stage_seconds['warp'] > 0.0 and stabilizer.stage_seconds['filter'] > 0.0
 
 
-def test_causal_output_holds_still_through_a_freeze(run_stabilizer):
-    """At delay 0 a repeated frame predicts no motion: the output stops with the input."""
+@pytest.mark.parametrize('window_after', [0, 3, 11])
+def test_output_holds_still_through_a_freeze(window_after, run_stabilizer):
+    """Within a freeze the output repeats too: each correction is the previous frame's."""
     sequence = ShakySequence(320, 240, 70, seed=9, bursts=[FreezeBurst(40, 20, Motion())])
-    outputs = run_stabilizer(sequence, configured(intention__window_after=0))
+    outputs = run_stabilizer(sequence, configured(intention__window_after=window_after))
     repeated = [frame for frame in outputs if frame.freeze.reason == 'repeated_frame']
     assert len(repeated) == 20
-    center = image_center(sequence.width, sequence.height)
-    corners = np.array([[0.0, 0.0], [319.0, 0.0], [0.0, 239.0], [319.0, 239.0]])
-    for previous, frame in zip(repeated[1:], repeated[2:]):
-        # The same input image twice: the output moves by the change of the correction alone.
-        change = previous.correction.inverse().then(frame.correction).matrix(center)
-        moved = corners @ change[:2, :2].T + change[:2, 2] - corners
-        assert np.abs(moved).max() < 0.25, frame.index
+    # Without a future frame, the first repeat cannot tell a freeze from a lone repeat.
+    for frame in repeated[1:] if window_after == 0 else repeated:
+        previous = outputs[frame.index - 1]
+        assert frame.correction == previous.correction, frame.index
+        np.testing.assert_array_equal(frame.warp, previous.warp)
