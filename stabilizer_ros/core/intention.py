@@ -77,11 +77,12 @@ class CropAwareIntention:
     without lagging; the band the end must lie in narrows as the pan gets faster. Each
     parameter is measured in units of its tube, so one set of weights holds for any frame
     size. The past is the intention already output, so the path goes on smoothly from it;
-    frames of the horizon beyond ``window_after`` are predicted with a constant-velocity line
-    through the last ``window_before`` measured frames (none after a repeated frame). Every
-    delay runs the same machinery; a longer delay
-    sees more of the truth. Corrections that would leave the tube are pinned to its wall and
-    the rest is solved again, so the intention bends early instead of being clamped late.
+    frames of the horizon beyond ``window_after`` are predicted from a line through the last
+    ``window_before`` measured frames: its end, moving on at the line's velocity damped by
+    :data:`_PREDICTION_DAMPING` a frame (no velocity after a repeated frame), so the
+    intention expects the camera to come to rest and holds still longer. Every delay runs the same machinery; a longer delay sees more of the truth.
+    Corrections that would leave the tube are pinned to its wall and the rest is solved
+    again, so the intention bends early instead of being clamped late.
     """
 
     def __init__(self, config: IntentionConfig) -> None:
@@ -103,6 +104,9 @@ class CropAwareIntention:
         self._free = np.hstack((_FOLLOW * inverse, -inverse @ quadratic[2:, :2]))
         self._inverse_rows = inverse.tolist()
         self._trend = _line_end_weights(self.horizon)
+        # How far a predicted frame lies along the measured velocity: it fades, by
+        # _PREDICTION_DAMPING a frame, as a hand or a gust does not keep pushing the camera.
+        self._ahead = np.cumsum(_PREDICTION_DAMPING ** np.arange(1.0, self.horizon))[:, None]
         self._tube: Optional[Tube] = None
         self._tube_unit = [1.0] * 4
 
@@ -173,7 +177,8 @@ class CropAwareIntention:
         walls: Dict[int, float] = {}
         solution = free
         for _ in range(self.horizon):
-            outside = [max(lo - value, value - hi)
+            # How far each frame is outside; only the positive distances count.
+            outside = [lo - value if value < lo else value - hi
                        for lo, value, hi in zip(low, solution, high)]
             worst = max(outside)
             if worst <= 1e-12:
@@ -197,14 +202,13 @@ class CropAwareIntention:
         if len(visible) == self.horizon:
             return visible
         last = position + len(visible) - 1
-        if last > 0 and np.array_equal(paths[last], paths[last - 1]):
+        if last > 0 and paths[last].tolist() == paths[last - 1].tolist():
             # A repeated frame (the path did not move): nothing new arrives, so predict stillness
             # rather than carry the earlier motion on through the freeze.
             anchor, slope = paths[last], np.zeros(4)
         else:
             anchor, slope = _line_end(paths[max(0, last - max(self._before, 1)):last + 1])
-        ahead = np.arange(1, self.horizon - len(visible) + 1, dtype=np.float64)[:, None]
-        return np.vstack((visible, anchor + ahead * slope))
+        return np.vstack((visible, anchor + self._ahead[:self.horizon - len(visible)] * slope))
 
 
 # The smoothing's weights, every parameter in units of its tube; the end band, in the same
@@ -217,6 +221,8 @@ _PAN_NARROWING = 1.0
 _NARROWEST_TUBE = 1e-9
 # Each round pins the frames at least this share as far outside as the furthest one.
 _PIN_SHARE = 0.5
+# The measured velocity's share that goes on into each further predicted frame.
+_PREDICTION_DAMPING = 0.4
 
 
 def _differences(horizon: int, stencil: Tuple[float, ...]) -> np.ndarray:
