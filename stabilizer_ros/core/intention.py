@@ -80,9 +80,10 @@ class CropAwareIntention:
     frames of the horizon beyond ``window_after`` are predicted from a line through the last
     ``window_before`` measured frames: its end, moving on at the line's velocity damped by
     :data:`_PREDICTION_DAMPING` a frame (no velocity after a repeated frame), so the
-    intention expects the camera to come to rest and holds still longer. Every delay runs the same machinery; a longer delay sees more of the truth.
-    Corrections that would leave the tube are pinned to its wall and the rest is solved
-    again, so the intention bends early instead of being clamped late.
+    intention expects the camera to come to rest and holds still longer. Every delay runs
+    the same machinery; a longer delay sees more of the truth. Corrections that would leave
+    the tube are pinned to its wall and the rest is solved again, so the intention bends
+    early instead of being clamped late.
     """
 
     def __init__(self, config: IntentionConfig) -> None:
