@@ -139,11 +139,13 @@ class MotionEstimator(ABC):
         self._set_reference(grey)
 
     @abstractmethod
-    def estimate(self, grey: np.ndarray) -> MotionEstimate:
+    def estimate(self, grey: np.ndarray, prior: Optional[np.ndarray] = None) -> MotionEstimate:
         """
         Measure the motion from the reference image to ``grey`` and make ``grey`` the reference.
 
         :param grey: the estimation image of the current frame
+        :param prior: a predicted 3x3 ``cur_from_prev`` homography in full-resolution pixels
+            (the gyro's), or None
         :return: the estimate, in full-resolution pixels
         """
 
@@ -187,17 +189,20 @@ class KltEstimator(MotionEstimator):
         # until a fifth of them are lost, instead of being detected again every frame.
         self._detected = config.max_features
 
-    def estimate(self, grey: np.ndarray) -> MotionEstimate:
+    def estimate(self, grey: np.ndarray, prior: Optional[np.ndarray] = None) -> MotionEstimate:
         """
         Track the reference points into ``grey`` and fit the model.
 
         :param grey: the estimation image of the current frame
+        :param prior: a predicted ``cur_from_prev`` homography (full-resolution pixels): the
+            tracks start where it puts the points, so a motion far beyond the pyramid's reach
+            is still followed
         :return: the estimate, in full-resolution pixels
         """
         if self._needs_detection():
             self._points = self._detect(self._grey)
             self._detected = len(self._points)
-        prev_points, cur_points = self._track(grey)
+        prev_points, cur_points = self._track(grey, self._small(prior, grey))
         result, inliers = self._result(prev_points, cur_points, grey)
         if result.status == EstimateStatus.OK:
             self._grey, self._points = grey, cur_points[inliers].reshape(-1, 1, 2)
@@ -229,7 +234,16 @@ class KltEstimator(MotionEstimator):
             return np.zeros((0, 1, 2), np.float32)
         return (corners * factor).astype(np.float32)
 
-    def _track(self, grey: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    def _small(self, prior: Optional[np.ndarray], grey: np.ndarray) -> Optional[np.ndarray]:
+        """Express a full-resolution homography in the estimation image's pixels."""
+        if prior is None:
+            return None
+        factor = grey.shape[1] / self._full_size[0]
+        scale = np.diag((factor, factor, 1.0))
+        return scale @ prior @ np.linalg.inv(scale)
+
+    def _track(self, grey: np.ndarray,
+               prior: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
         """
         Track the reference points forward, then check each track backward.
 
@@ -239,9 +253,15 @@ class KltEstimator(MotionEstimator):
         """
         if len(self._points) == 0:
             return np.zeros((0, 2), np.float32), np.zeros((0, 2), np.float32)
-        forward, status, _ = cv2.calcOpticalFlowPyrLK(
-            self._grey, grey, self._points, None, winSize=_LK_WINDOW, maxLevel=_LK_LEVELS,
-            criteria=_LK_CRITERIA)
+        if prior is None:
+            forward, status, _ = cv2.calcOpticalFlowPyrLK(
+                self._grey, grey, self._points, None, winSize=_LK_WINDOW, maxLevel=_LK_LEVELS,
+                criteria=_LK_CRITERIA)
+        else:
+            start = cv2.perspectiveTransform(self._points, prior).astype(np.float32)
+            forward, status, _ = cv2.calcOpticalFlowPyrLK(
+                self._grey, grey, self._points, start, winSize=_LK_WINDOW,
+                maxLevel=_LK_LEVELS, criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
         backward, back_status, _ = cv2.calcOpticalFlowPyrLK(
             grey, self._grey, forward, self._points.copy(), winSize=_LK_WINDOW, maxLevel=0,
             criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
@@ -268,11 +288,12 @@ class DescriptorEstimator(MotionEstimator):
         self._keypoints: tuple = ()
         self._descriptors: Optional[np.ndarray] = None
 
-    def estimate(self, grey: np.ndarray) -> MotionEstimate:
+    def estimate(self, grey: np.ndarray, prior: Optional[np.ndarray] = None) -> MotionEstimate:
         """
         Match the current keypoints to the reference's and fit the model.
 
         :param grey: the estimation image of the current frame
+        :param prior: not used: matching by descriptor has no search range to guide
         :return: the estimate, in full-resolution pixels
         """
         keypoints, descriptors = self._detector.detectAndCompute(grey, None)

@@ -10,9 +10,9 @@ pixel homography ``cur_from_prev = K Dᵀ K⁻¹``, and :func:`rotation_motion` 
 stabilizer's similarity to it.
 """
 
-from collections import deque
+import functools
 import math
-from typing import Deque, Optional, Tuple
+from typing import Optional, Tuple
 
 import cv2
 import numpy as np
@@ -23,8 +23,8 @@ from .geometry import Center, image_center, Motion
 # The optical frame of a camera looking along an FLU body's x axis (REP 103 body, REP 103
 # optical: x right, y down, z forward): camera x = -body y, camera y = -body z, camera z = body x.
 OPTICAL_FROM_FLU = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
-# Samples kept: 10 s at 1 kHz, far more than any frame interval needs.
-_KEPT = 10_000
+# Samples kept: 8 s at 1 kHz, far more than any frame interval needs.
+_KEPT = 8192
 _GRID = 5  # points per side of the grid the similarity is fitted on
 
 
@@ -43,8 +43,11 @@ class Gyro:
         self.camera_from_imu = OPTICAL_FROM_FLU
         self.time_offset = 0.0
         self.mount(camera_from_imu, time_offset)
-        self._stamps: Deque[float] = deque(maxlen=_KEPT)
-        self._rates: Deque[np.ndarray] = deque(maxlen=_KEPT)
+        # The samples in arrays, oldest first: ``_count`` rows in use, the oldest half
+        # dropped when full, so a query is a binary search and a slice.
+        self._stamps = np.empty(_KEPT)
+        self._rates = np.empty((_KEPT, 3))
+        self._count = 0
 
     def mount(self, camera_from_imu: np.ndarray, time_offset: float) -> None:
         """
@@ -73,11 +76,27 @@ class Gyro:
         """
         rate = np.asarray(rate, dtype=np.float64).reshape(3)
         if not (math.isfinite(stamp) and np.isfinite(rate).all()) \
-                or (self._stamps and stamp <= self._stamps[-1]):
+                or (self._count and stamp <= self._stamps[self._count - 1]):
             return False
-        self._stamps.append(float(stamp))
-        self._rates.append(rate)
+        if self._count == _KEPT:
+            half = _KEPT // 2
+            self._stamps[:half] = self._stamps[half:]
+            self._rates[:half] = self._rates[half:]
+            self._count = half
+        self._stamps[self._count] = stamp
+        self._rates[self._count] = rate
+        self._count += 1
         return True
+
+    def _last(self) -> float:
+        return self._stamps[self._count - 1] if self._count else -math.inf
+
+    def _around(self, start: float, end: float) -> Tuple[np.ndarray, np.ndarray]:
+        """Return the samples in ``[start, end]`` (IMU time) and one either side, if any."""
+        stamps = self._stamps[:self._count]
+        first = max(int(np.searchsorted(stamps, start, 'right')) - 1, 0)
+        last = min(int(np.searchsorted(stamps, end, 'left')) + 1, self._count)
+        return stamps[first:last], self._rates[first:last]
 
     def recent(self, stamp: float, within: float = 1.0) -> bool:
         """
@@ -87,7 +106,7 @@ class Gyro:
         :param within: seconds
         :return: whether the gyro is live around that frame
         """
-        return bool(self._stamps) and abs(stamp + self.time_offset - self._stamps[-1]) < within
+        return abs(stamp + self.time_offset - self._last()) < within
 
     def reaches(self, stamp: float) -> bool:
         """
@@ -96,7 +115,7 @@ class Gyro:
         :param stamp: a frame stamp
         :return: whether the last sample is at or after ``stamp`` in IMU time
         """
-        return bool(self._stamps) and self._stamps[-1] >= stamp + self.time_offset
+        return self._last() >= stamp + self.time_offset
 
     def covers(self, start: float, end: float, max_gap: float = 0.05) -> bool:
         """
@@ -107,37 +126,43 @@ class Gyro:
         :param max_gap: the longest interval between samples allowed, seconds
         :return: whether :meth:`rotation` can integrate the interval
         """
-        start, end = start + self.time_offset, end + self.time_offset
-        stamps = np.fromiter(self._stamps, dtype=np.float64, count=len(self._stamps))
-        if stamps.size < 2 or stamps[0] > start or stamps[-1] < end:
-            return False
-        inside = stamps[(stamps >= start) & (stamps <= end)]
-        edges = np.concatenate(([start], inside, [end]))
-        return bool(np.diff(edges).max(initial=0.0) <= max_gap)
+        return self._span(start, end, max_gap) is not None
 
-    def rotation(self, start: float, end: float) -> np.ndarray:
+    def rotation(self, start: float, end: float,
+                 max_gap: float = math.inf) -> Optional[np.ndarray]:
         """
         Integrate the camera's rotation between two frame stamps.
 
         :param start: the earlier frame's stamp
         :param end: the later frame's stamp
-        :return: ``D``, 3x3, with ``world_from_cur = world_from_prev · D``
-        :raises ValueError: when the samples do not cover the interval
+        :param max_gap: the longest interval between samples integrated over, seconds
+        :return: ``D``, 3x3, with ``world_from_cur = world_from_prev · D``; None when the
+            samples do not cover the interval
         """
-        if not self.covers(start, end, max_gap=math.inf):
-            raise ValueError(f'no gyro samples around {start:.6f}..{end:.6f} s')
-        start, end = start + self.time_offset, end + self.time_offset
-        stamps = np.fromiter(self._stamps, dtype=np.float64, count=len(self._stamps))
-        rates = np.array(self._rates)
-        inside = stamps[(stamps > start) & (stamps < end)]
-        edges = np.concatenate(([start], inside, [end]))
+        span = self._span(start, end, max_gap)
+        if span is None:
+            return None
+        stamps, rates, edges = span
         middles = (edges[:-1] + edges[1:]) / 2.0
         middle_rates = np.column_stack([np.interp(middles, stamps, rates[:, axis])
                                         for axis in range(3)])
         total = np.eye(3)
-        for rate, duration in zip(middle_rates, np.diff(edges)):
-            total = total @ cv2.Rodrigues(rate * duration)[0]
+        for step in _exponentials(middle_rates * np.diff(edges)[:, None]):
+            total = total @ step
         return self.camera_from_imu @ total @ self.camera_from_imu.T
+
+    def _span(self, start: float, end: float,
+              max_gap: float) -> Optional[Tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Return the samples around an interval and its integration edges, if covered."""
+        start, end = start + self.time_offset, end + self.time_offset
+        stamps, rates = self._around(start, end)
+        if stamps.size < 2 or stamps[0] > start or stamps[-1] < end:
+            return None
+        inside = stamps[(stamps > start) & (stamps < end)]
+        edges = np.concatenate(([start], inside, [end]))
+        if np.diff(edges).max(initial=0.0) > max_gap:
+            return None
+        return stamps, rates, edges
 
     def image_motion(self, start: float, end: float, intrinsics: np.ndarray,
                      size: Tuple[int, int], max_gap: float) -> Optional[Motion]:
@@ -151,9 +176,24 @@ class Gyro:
         :param max_gap: the longest interval between samples integrated over, seconds
         :return: the ``cur_from_prev`` motion, or None
         """
-        if not self.covers(start, end, max_gap):
+        homography = self.image_homography(start, end, intrinsics, max_gap)
+        return None if homography is None else homography_motion(homography, image_center(*size))
+
+    def image_homography(self, start: float, end: float, intrinsics: np.ndarray,
+                         max_gap: float) -> Optional[np.ndarray]:
+        """
+        Return the pixel homography ``cur_from_prev`` of the rotation between two frames.
+
+        :param start: the previous frame's stamp
+        :param end: the current frame's stamp
+        :param intrinsics: 3x3 ``K`` of the images
+        :param max_gap: the longest interval between samples integrated over, seconds
+        :return: ``K Dᵀ K⁻¹``, or None when the samples do not cover the interval
+        """
+        rotation = self.rotation(start, end, max_gap)
+        if rotation is None:
             return None
-        return rotation_motion(self.rotation(start, end), intrinsics, image_center(*size))
+        return intrinsics @ rotation.T @ np.linalg.inv(intrinsics)
 
 
 def rotation_motion(prev_from_cur: np.ndarray, intrinsics: np.ndarray,
@@ -166,10 +206,19 @@ def rotation_motion(prev_from_cur: np.ndarray, intrinsics: np.ndarray,
     :param center: the image centre (where the similarity is taken about)
     :return: the motion, fitted on a grid over the image (exact for a roll about the axis)
     """
-    homography = intrinsics @ prev_from_cur.T @ np.linalg.inv(intrinsics)
+    return homography_motion(intrinsics @ prev_from_cur.T @ np.linalg.inv(intrinsics), center)
+
+
+def homography_motion(homography: np.ndarray, center: Center) -> Motion:
+    """
+    Fit a similarity about ``center`` to a pixel homography, on a grid over the image.
+
+    :param homography: 3x3 ``cur_from_prev``
+    :param center: the image centre
+    :return: the least-squares similarity
+    """
     cx, cy = center
-    xs, ys = np.meshgrid(np.linspace(0.0, 2.0 * cx, _GRID), np.linspace(0.0, 2.0 * cy, _GRID))
-    before = np.column_stack((xs.ravel(), ys.ravel())).reshape(-1, 1, 2)
+    before = _grid(float(cx), float(cy))
     after = cv2.perspectiveTransform(before, homography).reshape(-1, 2)
     # Least squares in complex form about the centre: after - c = a (before - c) + b.
     origin = complex(cx, cy)
@@ -180,6 +229,27 @@ def rotation_motion(prev_from_cur: np.ndarray, intrinsics: np.ndarray,
     a = (np.conj(centred) @ (z_after - mean_after)) / (np.conj(centred) @ centred)
     b = mean_after - a * mean_before
     return Motion(abs(a), math.atan2(a.imag, a.real), b.real, b.imag)
+
+
+@functools.lru_cache(maxsize=16)
+def _grid(cx: float, cy: float) -> np.ndarray:
+    xs, ys = np.meshgrid(np.linspace(0.0, 2.0 * cx, _GRID), np.linspace(0.0, 2.0 * cy, _GRID))
+    grid = np.column_stack((xs.ravel(), ys.ravel())).reshape(-1, 1, 2)
+    grid.flags.writeable = False
+    return grid
+
+
+def _exponentials(vectors: np.ndarray) -> np.ndarray:
+    """Return the rotation matrices of N axis-angle vectors (Rodrigues' formula, batched)."""
+    angles = np.linalg.norm(vectors, axis=1)
+    skews = np.zeros((len(vectors), 3, 3))
+    skews[:, 0, 1], skews[:, 0, 2], skews[:, 1, 2] = -vectors[:, 2], vectors[:, 1], -vectors[:, 0]
+    skews -= skews.transpose(0, 2, 1)
+    small = angles < 1e-8
+    safe = np.where(small, 1.0, angles)
+    first = np.where(small, 1.0, np.sin(safe) / safe)
+    second = np.where(small, 0.5, (1.0 - np.cos(safe)) / safe ** 2)
+    return np.eye(3) + first[:, None, None] * skews + second[:, None, None] * (skews @ skews)
 
 
 def camera_from_imu(config: ImuConfig) -> np.ndarray:

@@ -16,8 +16,8 @@ from .config import IntentionConfig, StabilizerConfig
 from .estimation import (check_available, EstimateStatus, FIRST_FRAME, make_estimator,
                          MotionEstimate, REPEATED, to_estimation_grey)
 from .freeze import FreezeDecision, FreezeDetector, FreezeReason, mean_abs_difference
-from .geometry import IDENTITY, Motion
-from .gyro import camera_from_imu, focal_intrinsics, Gyro
+from .geometry import IDENTITY, image_center, Motion
+from .gyro import camera_from_imu, focal_intrinsics, Gyro, homography_motion
 from .intention import CropAwareIntention, intention_at
 from .path import relative_paths, StepWindow
 
@@ -280,9 +280,15 @@ class Stabilizer:
         segment = self._segment
         grey = to_estimation_grey(image, self._config.estimation.scale)
         prepared = time.perf_counter()
-        estimate, difference = self._measure(segment, grey)
+        predicted = self._gyro_prediction(segment, stamp)
+        estimate, difference = self._measure(segment, grey, predicted)
         decision = segment.detector.decide(estimate, stamp, difference)
-        step, source, decision = self._gyro_step(segment, stamp, decision) or \
+        gyro = None if predicted is None or not decision.frozen else \
+            homography_motion(predicted, image_center(*segment.size))
+        if gyro is not None and decision.reason in _LIMITS and \
+                _agrees(estimate.motion, gyro, segment.size):
+            decision = FreezeDecision(False, FreezeReason.NONE)  # a fast turn, not a jump
+        step, source, decision = _gyro_step(segment, decision, gyro) or \
             (*_path_step(segment, estimate, decision), decision)
         self._advance_path(segment, step)
         segment.pending.append(_Pending(image, self._frames_in, stamp, estimate, decision,
@@ -334,24 +340,13 @@ class Stabilizer:
         else:
             segment.path = segment.path.then(step)
 
-    def _gyro_step(self, segment: _Segment, stamp: float,
-                   decision: FreezeDecision) -> Optional[Tuple[Motion, str, FreezeDecision]]:
-        """
-        Stand the gyro's motion in for a frame that vision failed or rejected.
-
-        A repeated frame is not: its image did not move whatever the camera did.
-        """
-        if not decision.frozen or decision.reason == FreezeReason.REPEATED \
-                or segment.grey is None or not math.isfinite(segment.last_stamp):
-            return None
+    def _gyro_prediction(self, segment: _Segment, stamp: float) -> Optional[np.ndarray]:
+        """Return the gyro's ``cur_from_prev`` homography since the last frame, if it has one."""
         intrinsics = self._gyro_intrinsics(segment.size)
-        motion = None if intrinsics is None else self._gyro.image_motion(
-            segment.last_stamp, stamp, intrinsics, segment.size, self._config.imu.max_gap)
-        if motion is None:
+        if intrinsics is None or segment.grey is None or not math.isfinite(segment.last_stamp):
             return None
-        segment.kept_steps.append(motion.vector())
-        kept = FreezeDecision(False, FreezeReason.GYRO, decision.value, decision.limit)
-        return motion, StepSource.GYRO, kept
+        return self._gyro.image_homography(segment.last_stamp, stamp, intrinsics,
+                                           self._config.imu.max_gap)
 
     def _gyro_intrinsics(self, size: Tuple[int, int]) -> Optional[np.ndarray]:
         if self.intrinsics is not None:
@@ -359,14 +354,15 @@ class Stabilizer:
         focal = self._config.imu.focal_length
         return focal_intrinsics(focal, *size) if focal > 0.0 else None
 
-    def _measure(self, segment: _Segment, grey: np.ndarray) -> Tuple[MotionEstimate, float]:
+    def _measure(self, segment: _Segment, grey: np.ndarray,
+                 predicted: Optional[np.ndarray]) -> Tuple[MotionEstimate, float]:
         if segment.grey is None:
             segment.estimator.start(grey, segment.size)
             return FIRST_FRAME, math.nan
         difference = mean_abs_difference(grey, segment.grey)
         if segment.detector.is_repeat(difference):
             return REPEATED, difference
-        return segment.estimator.estimate(grey), difference
+        return segment.estimator.estimate(grey, predicted), difference
 
     def _emit(self, segment: _Segment) -> StabilizedFrame:
         start = time.perf_counter()
@@ -397,6 +393,38 @@ class Stabilizer:
             step=frame.step, step_source=frame.step_source, reference=frame.reference,
             path=frame.path, intention=frame.path.then(wanted),
             correction=correction, warp=warp, tag=frame.tag)
+
+
+_LIMITS = (FreezeReason.SCALE, FreezeReason.ROTATION, FreezeReason.TX, FreezeReason.TY)
+# How far a measured motion beyond the jump limits may be from the gyro's and still be kept:
+# a share of the image size, and of the gyro's own motion (the similarity the tracker fits
+# and the one fitted to the rotation's homography differ for a wide turn).
+_AGREE_SIZE = 0.02
+_AGREE_SHARE = 0.2
+_AGREE_ANGLE = 0.01
+
+
+def _agrees(measured: Motion, gyro: Motion, size: Tuple[int, int]) -> bool:
+    """Tell whether a visual measurement matches the gyro's motion."""
+    width, height = size
+    return (abs(measured.tx - gyro.tx) <= _AGREE_SIZE * width + _AGREE_SHARE * abs(gyro.tx)
+            and abs(measured.ty - gyro.ty) <= _AGREE_SIZE * height + _AGREE_SHARE * abs(gyro.ty)
+            and abs(measured.theta - gyro.theta) <= _AGREE_ANGLE
+            and abs(math.log(measured.scale / gyro.scale)) <= _AGREE_ANGLE)
+
+
+def _gyro_step(segment: _Segment, decision: FreezeDecision,
+               motion: Optional[Motion]) -> Optional[Tuple[Motion, str, FreezeDecision]]:
+    """
+    Stand the gyro's motion in for a frame that vision failed or rejected.
+
+    A repeated frame is not: its image did not move whatever the camera did.
+    """
+    if motion is None or not decision.frozen or decision.reason == FreezeReason.REPEATED:
+        return None
+    segment.kept_steps.append(motion.vector())
+    kept = FreezeDecision(False, FreezeReason.GYRO, decision.value, decision.limit)
+    return motion, StepSource.GYRO, kept
 
 
 def _path_step(segment: _Segment, estimate: MotionEstimate,

@@ -18,6 +18,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.qos_overriding_options import QoSOverridingOptions
@@ -96,10 +97,8 @@ class StabilizerNode(Node):
             CameraInfo, self._camera_info_topic, self._on_camera_info,
             QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                        reliability=ReliabilityPolicy.BEST_EFFORT))
-        self._imu_sub = self.create_subscription(
-            Imu, 'imu', self._on_imu,
-            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=_IMU_DEPTH,
-                       reliability=ReliabilityPolicy.BEST_EFFORT))
+        self._imu_topic = self.resolve_topic_name('imu')
+        self._imu_node, self._imu_executor = self._start_imu_reader()
         self._waiting_logged: Optional[float] = None
         # Steady timers: with use_sim_time and no /clock yet, ROS-time timers would never fire.
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -226,6 +225,27 @@ class StabilizerNode(Node):
     def _on_camera_info(self, msg: Any) -> None:
         with self._intake.lock:
             self._cameras.add(msg)
+
+    def _start_imu_reader(self) -> Tuple[Node, SingleThreadedExecutor]:
+        """
+        Read the gyro on a node and executor of its own, in their own thread.
+
+        rclpy's executor takes one message per subscription per turn, and a turn over this
+        node's many entities is slow: a 400 Hz gyro would fall seconds behind the images. The
+        reader subscribes the topic as this node resolves it (its remaps), and ignores the
+        command line's arguments, so it cannot be renamed onto this node.
+        """
+        reader = Node(f'{self.get_name()}_imu', namespace=self.get_namespace(),
+                      context=self.context, use_global_arguments=False,
+                      start_parameter_services=False, enable_rosout=False)
+        reader.create_subscription(
+            Imu, self._imu_topic, self._on_imu,
+            QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=_IMU_DEPTH,
+                       reliability=ReliabilityPolicy.BEST_EFFORT))
+        executor = SingleThreadedExecutor(context=self.context)
+        executor.add_node(reader)
+        threading.Thread(target=executor.spin, name='stabilizer_imu', daemon=True).start()
+        return reader, executor
 
     def _on_imu(self, msg: Any) -> None:
         with self._intake.lock:
@@ -416,6 +436,12 @@ class StabilizerNode(Node):
         self._diagnostics_pub.publish(msg)
 
     # -- shutdown -------------------------------------------------------------------------
+
+    def destroy_node(self) -> None:
+        """Stop the gyro reader, then destroy the node."""
+        self._imu_executor.shutdown(timeout_sec=1.0)
+        self._imu_node.destroy_node()
+        super().destroy_node()
 
     def close(self, timeout: float = _ACK_TIMEOUT) -> bool:
         """

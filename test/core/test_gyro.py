@@ -56,8 +56,7 @@ def test_bad_samples_and_gaps_are_refused():
     assert gyro.add(0.2, (0.0, 0.0, 0.0))
     assert gyro.covers(0.0, 0.01) and not gyro.covers(0.0, 0.1)
     assert not gyro.covers(0.15, 0.3)
-    with pytest.raises(ValueError, match='no gyro samples'):
-        gyro.rotation(0.15, 0.3)
+    assert gyro.rotation(0.15, 0.3) is None
     with pytest.raises(ValueError, match='rotation'):
         Gyro(np.diag([1.0, 1.0, -1.0]))
 
@@ -162,8 +161,25 @@ def test_late_samples_give_the_same_result(hard_flight):
         while samples and samples[0][0] <= stamp - latency + hard_flight.imu_offset:
             stabilizer.add_rate(samples[0][0], samples.pop(0)[1:])
         outputs += stabilizer.push(image, stamp)
+    for sample in samples:  # the samples that come after the last frame, before the flush
+        stabilizer.add_rate(sample[0], sample[1:])
     outputs += stabilizer.flush()
     expected = run(hard_flight, gyro=True)
     assert len(outputs) == len(expected) == len(hard_flight)
     assert [o.step_source for o in outputs] == [o.step_source for o in expected]
     assert all(np.array_equal(a.image, b.image) for a, b in zip(outputs, expected))
+
+
+def test_gyro_prior_lets_the_tracker_follow_a_fast_yaw():
+    """A yaw of up to 90 px a frame: frozen without the gyro, followed (or bridged) with it."""
+    flight = RotationFlight(seconds=2.0, stretches=[Stretch('fast_yaw', 0.6, 0.8)],
+                            fast_yaw_rate=8.0)
+    truth = flight.true_inter_frame()
+    turning = [i for i in range(len(flight)) if flight.in_stretch(i)]
+    alone = {o.index: o for o in run(flight, gyro=False)}
+    helped = {o.index: o for o in run(flight, gyro=True)}
+    assert sum(alone[i].freeze.frozen for i in turning) >= 8
+    assert not any(helped[i].freeze.frozen for i in turning)
+    worst = {name: max(math.hypot(frames[i].step.tx - truth[i].tx, frames[i].step.ty - truth[i].ty)
+                       for i in turning) for name, frames in (('alone', alone), ('gyro', helped))}
+    assert worst['alone'] > 40.0 and worst['gyro'] < 10.0, worst

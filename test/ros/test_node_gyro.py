@@ -65,9 +65,9 @@ def test_node_with_gyro_matches_the_bag_tool(tmp_path):
         start, first_log = time.monotonic(), None
         for log_time, topic, recorded in messages(flight):
             first_log = log_time if first_log is None else first_log
-            # In the recorded order at half the recorded pace (a loaded machine's executor
-            # falls behind 400 Hz), as a driver and a flight controller would deliver them.
-            time.sleep(max(0.0, 2e-9 * (log_time - first_log) - (time.monotonic() - start)))
+            # In the recorded order at the recorded pace, as a driver and a flight controller
+            # would deliver them.
+            time.sleep(max(0.0, 1e-9 * (log_time - first_log) - (time.monotonic() - start)))
             publishers[topic].publish(rclpy_message(topic, recorded, flight))
         assert wait_until(lambda: len(images) == len(flight), timeout=30.0), len(images)
 
