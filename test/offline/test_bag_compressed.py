@@ -55,11 +55,19 @@ def test_jpeg_by_default_and_nothing_without_the_option(tmp_path, source):
     assert report['frames_compressed'] == FRAMES and report['compression_failed'] == 0
     assert report['output_topics']['compressed'] == COMPRESSED_TOPIC
     pairs, _ = decoded_pairs(tmp_path / 'jpeg')
+
+    def psnr(first, second):
+        error = np.mean((first.astype(float) - second.astype(float)) ** 2)
+        return 10 * np.log10(255.0 ** 2 / max(error, 1e-12))
+
     for index, (raw, msg, image) in enumerate(pairs):
         assert msg.format == 'bgr8; jpeg compressed bgr8'
-        scores = [10 * np.log10(255.0 ** 2 / max(np.mean(
-            (image.astype(float) - other.astype(float)) ** 2), 1e-12)) for other, _, _ in pairs]
-        assert scores[index] >= JPEG_PSNR and int(np.argmax(scores)) == index
+        own = psnr(image, raw)
+        assert own >= JPEG_PSNR
+        # It matches its own frame better than any other that looks different (through a
+        # freeze the output holds still, so neighbours can be near copies of it).
+        different = [psnr(image, other) for other, _, _ in pairs if psnr(raw, other) < 40.0]
+        assert all(own > score for score in different)
     bag_tool.stabilize_bag(source, tmp_path / 'plain')
     assert COMPRESSED_TOPIC not in read_topics(tmp_path / 'plain')
     assert TOPIC in read_topics(tmp_path / 'plain')

@@ -78,8 +78,11 @@ def test_compressed_output_decodes_to_the_stabilized_image(harness, frames, code
         if codec == 'png':
             assert np.array_equal(decoded, raws[index])
         else:
-            scores = [psnr(decoded, each) for each in raws]
-            assert scores[index] >= JPEG_PSNR and int(np.argmax(scores)) == index
+            own = psnr(decoded, raws[index])
+            # Closer to its own frame than to any that looks different (a held freeze makes
+            # near copies).
+            assert own >= JPEG_PSNR and all(own > psnr(decoded, each) for each in raws
+                                            if psnr(raws[index], each) < 40.0)
     assert wait_until(lambda: node_status(harness, diagnostics, node).get(
         'frames_compressed') == str(FRAMES), timeout=5.0)
     assert node_status(harness, diagnostics, node)['compression_failed'] == '0'
