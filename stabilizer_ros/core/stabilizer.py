@@ -9,6 +9,7 @@ import numbers
 import time
 from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple
 
+import cv2
 import numpy as np
 
 from .compensation import Compensator
@@ -360,7 +361,8 @@ class Stabilizer:
             segment.estimator.start(grey, segment.size)
             return FIRST_FRAME, math.nan
         difference = mean_abs_difference(grey, segment.grey)
-        if segment.detector.is_repeat(difference):
+        if segment.detector.is_repeat(difference) and \
+                not _moved_with_camera(grey, segment.grey, predicted, segment.size):
             return REPEATED, difference
         return segment.estimator.estimate(grey, predicted), difference
 
@@ -411,6 +413,37 @@ def _agrees(measured: Motion, gyro: Motion, size: Tuple[int, int]) -> bool:
             and abs(measured.ty - gyro.ty) <= _AGREE_SIZE * height + _AGREE_SHARE * abs(gyro.ty)
             and abs(measured.theta - gyro.theta) <= _AGREE_ANGLE
             and abs(math.log(measured.scale / gyro.scale)) <= _AGREE_ANGLE)
+
+
+def _moved_with_camera(grey: np.ndarray, previous: np.ndarray,
+                       predicted: Optional[np.ndarray], size: Tuple[int, int]) -> bool:
+    """
+    Tell whether a frame that looks repeated moved as the gyro says the camera did.
+
+    A dark or low-contrast frame differs little from the last one even when it moved; a frame
+    repeated by a frozen link does not move at all. So with the gyro's homography, the frame
+    is a repeat only when it matches the last one better as it is than moved by the gyro.
+    """
+    if predicted is None:
+        return False
+    factor = grey.shape[1] / size[0]
+    scale = np.diag((factor, factor, 1.0))
+    small = scale @ predicted @ np.linalg.inv(scale)
+    corners = np.array([[[0.0, 0.0]], [[grey.shape[1] - 1.0, grey.shape[0] - 1.0]]])
+    if np.abs(cv2.perspectiveTransform(corners, small) - corners).max() < _REPEAT_MOTION:
+        return False  # the camera hardly moved: the two tests cannot be told apart
+    height, width = grey.shape
+    moved = cv2.warpPerspective(previous, small, (width, height), flags=cv2.INTER_LINEAR)
+    inside = cv2.warpPerspective(np.full_like(previous, 255), small, (width, height),
+                                 flags=cv2.INTER_NEAREST)
+    if cv2.countNonZero(inside) < inside.size // 4:
+        return False
+    still = cv2.mean(cv2.absdiff(grey, previous), mask=inside)[0]
+    return cv2.mean(cv2.absdiff(grey, moved), mask=inside)[0] < still
+
+
+# Below this motion (estimation-image pixels) a repeat and a still camera look alike.
+_REPEAT_MOTION = 0.25
 
 
 def _gyro_step(segment: _Segment, decision: FreezeDecision,

@@ -183,3 +183,24 @@ def test_gyro_prior_lets_the_tracker_follow_a_fast_yaw():
     worst = {name: max(math.hypot(frames[i].step.tx - truth[i].tx, frames[i].step.ty - truth[i].ty)
                        for i in turning) for name, frames in (('alone', alone), ('gyro', helped))}
     assert worst['alone'] > 40.0 and worst['gyro'] < 10.0, worst
+
+
+def test_dark_frames_that_moved_are_not_repeats_but_a_frozen_link_is():
+    """A dark view moving with the camera is measured; a frame the link repeated stays one."""
+    flight = RotationFlight(seconds=3.0, stretches=[Stretch('dark', 1.0, 1.2)])
+    dark = [i for i in range(len(flight)) if flight.in_stretch(i)]
+    alone = run(flight, gyro=False)
+    helped = run(flight, gyro=True)
+    assert sum(alone[i].freeze.reason == 'repeated_frame' for i in dark) >= len(dark) // 2
+    assert sum(helped[i].freeze.frozen for i in dark) <= len(dark) // 5
+
+    stabilizer = Stabilizer(StabilizerConfig())
+    stabilizer.intrinsics = flight.intrinsics
+    for row in flight.imu:
+        stabilizer.add_rate(row[0], row[1:])
+    images = [flight.frame(i) for i in range(len(flight))]
+    images[dark[5]] = images[dark[4]]  # the link sent the same dark frame again
+    images[10] = images[9]  # and a textured one
+    outputs = [o for image, stamp in zip(images, flight.stamps)
+               for o in stabilizer.push(image, stamp)] + stabilizer.flush()
+    assert outputs[dark[5]].freeze.reason == outputs[10].freeze.reason == 'repeated_frame'
