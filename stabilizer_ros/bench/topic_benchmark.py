@@ -14,7 +14,7 @@ import os
 import sys
 import threading
 import time
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -107,46 +107,38 @@ def measure(frames: List[Any], loop: _Loop) -> Dict[str, Dict[str, np.ndarray]]:
     :param loop: the publishers and subscribers
     :return: per case, arrays of per-frame milliseconds (``encode``, ``publish``) and ``kb``
     """
-    images = [frame.image for frame in frames]
-    results: Dict[str, Dict[str, List[float]]] = {}
-    for codec in ('jpeg', 'png'):
-        config = NodeConfig(compressed_format=codec)
-        samples = results.setdefault(f'{codec} (default)', {'encode': [], 'publish': [],
-                                                            'kb': []})
-        for image in images:
-            start = time.perf_counter()
-            msg = compressed_message(image, 'bgr8', Image().header, config, CompressedImage,
-                                     _data)
-            encoded = time.perf_counter()
-            loop.publishers[CompressedImage].publish(msg)
-            samples['encode'].append((encoded - start) * 1e3)
-            samples['publish'].append((time.perf_counter() - encoded) * 1e3)
-            samples['kb'].append(len(msg.data) / 1e3)
-            time.sleep(_PERIOD)
-    raw = results.setdefault('raw Image', {'encode': [], 'publish': [], 'kb': []})
-    for image in images:
-        start = time.perf_counter()
-        height, width, step, data = array_to_image_fields(image, 'bgr8')
-        msg = Image(height=height, width=width, encoding='bgr8', step=step, data=_data(data))
-        built = time.perf_counter()
-        loop.publishers[Image].publish(msg)
-        raw['encode'].append((built - start) * 1e3)
-        raw['publish'].append((time.perf_counter() - built) * 1e3)
-        raw['kb'].append(len(msg.data) / 1e3)
-        time.sleep(_PERIOD)
-    info = results.setdefault('camera_info', {'encode': [], 'publish': [], 'kb': []})
-    camera = _camera(images[0].shape[1], images[0].shape[0])
+    camera = _camera(frames[0].image.shape[1], frames[0].image.shape[0])
+    cases: Dict[str, Tuple[Any, Callable[[Any], Any]]] = {
+        f'{codec} (default)': (CompressedImage, lambda frame, config=NodeConfig(
+            compressed_format=codec): compressed_message(frame.image, 'bgr8', Image().header,
+                                                         config, CompressedImage, _data))
+        for codec in ('jpeg', 'png')}
+    cases['raw Image'] = (Image, lambda frame: _raw_image(frame.image))
+    cases['camera_info'] = (CameraInfo, lambda frame: camera_info_message(
+        camera.header, camera, frame.warp, RCLPY_CLASSES))
+    return {case: _time_case(frames, build, loop.publishers[kind])
+            for case, (kind, build) in cases.items()}
+
+
+def _raw_image(image: np.ndarray) -> Image:
+    height, width, step, data = array_to_image_fields(image, 'bgr8')
+    return Image(height=height, width=width, encoding='bgr8', step=step, data=_data(data))
+
+
+def _time_case(frames: List[Any], build: Callable[[Any], Any],
+               publisher: Any) -> Dict[str, np.ndarray]:
+    """Build and publish one message per frame at a camera's pace, timing each part."""
+    samples: Dict[str, List[float]] = {'encode': [], 'publish': [], 'kb': []}
     for frame in frames:
         start = time.perf_counter()
-        msg = camera_info_message(camera.header, camera, frame.warp, RCLPY_CLASSES)
+        msg = build(frame)
         built = time.perf_counter()
-        loop.publishers[CameraInfo].publish(msg)
-        info['encode'].append((built - start) * 1e3)
-        info['publish'].append((time.perf_counter() - built) * 1e3)
-        info['kb'].append(0.0)
+        publisher.publish(msg)
+        samples['encode'].append((built - start) * 1e3)
+        samples['publish'].append((time.perf_counter() - built) * 1e3)
+        samples['kb'].append(len(getattr(msg, 'data', b'')) / 1e3)
         time.sleep(_PERIOD)
-    return {case: {key: np.array(values) for key, values in samples.items()}
-            for case, samples in results.items()}
+    return {key: np.array(values) for key, values in samples.items()}
 
 
 def table(results: Dict[str, Dict[str, np.ndarray]]) -> List[str]:

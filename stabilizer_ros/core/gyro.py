@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from .config import ImuConfig
-from .geometry import Center, image_center, Motion
+from .geometry import Center, Motion
 
 # The optical frame of a camera looking along an FLU body's x axis (REP 103 body, REP 103
 # optical: x right, y down, z forward): camera x = -body y, camera y = -body z, camera z = body x.
@@ -163,21 +163,6 @@ class Gyro:
         if np.diff(edges).max(initial=0.0) > max_gap:
             return None
         return stamps, rates, edges
-
-    def image_motion(self, start: float, end: float, intrinsics: np.ndarray,
-                     size: Tuple[int, int], max_gap: float) -> Optional[Motion]:
-        """
-        Return the camera rotation's image motion between two frames, if the samples cover it.
-
-        :param start: the previous frame's stamp
-        :param end: the current frame's stamp
-        :param intrinsics: 3x3 ``K`` of the images
-        :param size: the images' ``(width, height)``
-        :param max_gap: the longest interval between samples integrated over, seconds
-        :return: the ``cur_from_prev`` motion, or None
-        """
-        homography = self.image_homography(start, end, intrinsics, max_gap)
-        return None if homography is None else homography_motion(homography, image_center(*size))
 
     def image_homography(self, start: float, end: float, intrinsics: np.ndarray,
                          max_gap: float) -> Optional[np.ndarray]:

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from stabilizer_ros.core import image_center, Stabilizer, StabilizerConfig
 from stabilizer_ros.core.config import ImuConfig
-from stabilizer_ros.core.gyro import (camera_from_imu, focal_intrinsics, Gyro, OPTICAL_FROM_FLU,
-                                      rotation_motion)
+from stabilizer_ros.core.gyro import (camera_from_imu, focal_intrinsics, Gyro,
+                                      homography_motion, OPTICAL_FROM_FLU, rotation_motion)
 from stabilizer_ros.evaluation.gyro_flight import ImuNoise, RotationFlight, Stretch
 
 K = focal_intrinsics(500.0, 640, 480)
@@ -84,8 +84,9 @@ def test_flight_truth_matches_its_gyro_and_its_frames():
     gyro = gyro_of(flight)
     size = (flight.width, flight.height)
     for index in range(1, len(flight)):
-        motion = gyro.image_motion(flight.stamps[index - 1], flight.stamps[index],
-                                   flight.intrinsics, size, max_gap=0.01)
+        homography = gyro.image_homography(flight.stamps[index - 1], flight.stamps[index],
+                                           flight.intrinsics, max_gap=0.01)
+        motion = homography_motion(homography, image_center(*size))
         # 400 Hz samples of a rate that varies at up to 9 Hz: hundredths of a pixel.
         assert np.allclose(motion.vector(), truth[index].vector(), atol=1e-2)
     stabilizer = Stabilizer(StabilizerConfig())
