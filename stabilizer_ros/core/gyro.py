@@ -285,3 +285,58 @@ def rotation_vector(rotation: np.ndarray) -> np.ndarray:
     cosine = (np.trace(rotation) - 1.0) / 2.0
     angle = math.atan2(sine, cosine)
     return skew * (angle / sine if sine > 1e-12 else 1.0)
+
+
+# How far a measured motion beyond the jump limits may be from the gyro's and still be kept:
+# a share of the image size, and of the gyro's own motion (the similarity the tracker fits
+# and the one fitted to the rotation's homography differ for a wide turn).
+_AGREE_SIZE = 0.02
+_AGREE_SHARE = 0.2
+_AGREE_ANGLE = 0.01
+
+
+def agrees(measured: Motion, gyro: Motion, size: Tuple[int, int]) -> bool:
+    """
+    Tell whether a visual measurement matches the gyro's motion.
+
+    :param measured: the tracker's ``cur_from_prev``
+    :param gyro: the gyro's
+    :param size: the images' ``(width, height)``
+    :return: whether they agree within a share of the image and of the gyro's motion
+    """
+    width, height = size
+    return (abs(measured.tx - gyro.tx) <= _AGREE_SIZE * width + _AGREE_SHARE * abs(gyro.tx)
+            and abs(measured.ty - gyro.ty) <= _AGREE_SIZE * height + _AGREE_SHARE * abs(gyro.ty)
+            and abs(measured.theta - gyro.theta) <= _AGREE_ANGLE
+            and abs(math.log(measured.scale / gyro.scale)) <= _AGREE_ANGLE)
+
+
+def moved_with_camera(grey: np.ndarray, previous: np.ndarray,
+                      predicted: Optional[np.ndarray], size: Tuple[int, int]) -> bool:
+    """
+    Tell whether a frame that looks repeated moved as the gyro says the camera did.
+
+    A dark or low-contrast frame differs little from the last one even when it moved; a frame
+    repeated by a frozen link does not move at all. So with the gyro's homography, the frame
+    is a repeat only when it matches the last one better as it is than moved by the gyro.
+    """
+    if predicted is None:
+        return False
+    factor = grey.shape[1] / size[0]
+    scale = np.diag((factor, factor, 1.0))
+    small = scale @ predicted @ np.linalg.inv(scale)
+    corners = np.array([[[0.0, 0.0]], [[grey.shape[1] - 1.0, grey.shape[0] - 1.0]]])
+    if np.abs(cv2.perspectiveTransform(corners, small) - corners).max() < _REPEAT_MOTION:
+        return False  # the camera hardly moved: the two tests cannot be told apart
+    height, width = grey.shape
+    moved = cv2.warpPerspective(previous, small, (width, height), flags=cv2.INTER_LINEAR)
+    inside = cv2.warpPerspective(np.full_like(previous, 255), small, (width, height),
+                                 flags=cv2.INTER_NEAREST)
+    if cv2.countNonZero(inside) < inside.size // 4:
+        return False
+    still = cv2.mean(cv2.absdiff(grey, previous), mask=inside)[0]
+    return cv2.mean(cv2.absdiff(grey, moved), mask=inside)[0] < still
+
+
+# Below this motion (estimation-image pixels) a repeat and a still camera look alike.
+_REPEAT_MOTION = 0.25

@@ -9,7 +9,6 @@ import numbers
 import time
 from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple
 
-import cv2
 import numpy as np
 
 from .compensation import Compensator
@@ -18,7 +17,8 @@ from .estimation import (check_available, EstimateStatus, FIRST_FRAME, make_esti
                          MotionEstimate, REPEATED, to_estimation_grey)
 from .freeze import FreezeDecision, FreezeDetector, FreezeReason, mean_abs_difference
 from .geometry import IDENTITY, image_center, Motion
-from .gyro import camera_from_imu, focal_intrinsics, Gyro, homography_motion
+from .gyro import (agrees, camera_from_imu, focal_intrinsics, Gyro, homography_motion,
+                   moved_with_camera)
 from .intention import CropAwareIntention, intention_at
 from .path import relative_paths, StepWindow
 
@@ -287,7 +287,7 @@ class Stabilizer:
         gyro = None if predicted is None or not decision.frozen else \
             homography_motion(predicted, image_center(*segment.size))
         if gyro is not None and decision.reason in _LIMITS and \
-                _agrees(estimate.motion, gyro, segment.size):
+                agrees(estimate.motion, gyro, segment.size):
             decision = FreezeDecision(False, FreezeReason.NONE)  # a fast turn, not a jump
         step, source, decision = _gyro_step(segment, decision, gyro) or \
             (*_path_step(segment, estimate, decision), decision)
@@ -362,7 +362,7 @@ class Stabilizer:
             return FIRST_FRAME, math.nan
         difference = mean_abs_difference(grey, segment.grey)
         if segment.detector.is_repeat(difference) and \
-                not _moved_with_camera(grey, segment.grey, predicted, segment.size):
+                not moved_with_camera(grey, segment.grey, predicted, segment.size):
             return REPEATED, difference
         return segment.estimator.estimate(grey, predicted), difference
 
@@ -398,54 +398,6 @@ class Stabilizer:
 
 
 _LIMITS = (FreezeReason.SCALE, FreezeReason.ROTATION, FreezeReason.TX, FreezeReason.TY)
-# How far a measured motion beyond the jump limits may be from the gyro's and still be kept:
-# a share of the image size, and of the gyro's own motion (the similarity the tracker fits
-# and the one fitted to the rotation's homography differ for a wide turn).
-_AGREE_SIZE = 0.02
-_AGREE_SHARE = 0.2
-_AGREE_ANGLE = 0.01
-
-
-def _agrees(measured: Motion, gyro: Motion, size: Tuple[int, int]) -> bool:
-    """Tell whether a visual measurement matches the gyro's motion."""
-    width, height = size
-    return (abs(measured.tx - gyro.tx) <= _AGREE_SIZE * width + _AGREE_SHARE * abs(gyro.tx)
-            and abs(measured.ty - gyro.ty) <= _AGREE_SIZE * height + _AGREE_SHARE * abs(gyro.ty)
-            and abs(measured.theta - gyro.theta) <= _AGREE_ANGLE
-            and abs(math.log(measured.scale / gyro.scale)) <= _AGREE_ANGLE)
-
-
-def _moved_with_camera(grey: np.ndarray, previous: np.ndarray,
-                       predicted: Optional[np.ndarray], size: Tuple[int, int]) -> bool:
-    """
-    Tell whether a frame that looks repeated moved as the gyro says the camera did.
-
-    A dark or low-contrast frame differs little from the last one even when it moved; a frame
-    repeated by a frozen link does not move at all. So with the gyro's homography, the frame
-    is a repeat only when it matches the last one better as it is than moved by the gyro.
-    """
-    if predicted is None:
-        return False
-    factor = grey.shape[1] / size[0]
-    scale = np.diag((factor, factor, 1.0))
-    small = scale @ predicted @ np.linalg.inv(scale)
-    corners = np.array([[[0.0, 0.0]], [[grey.shape[1] - 1.0, grey.shape[0] - 1.0]]])
-    if np.abs(cv2.perspectiveTransform(corners, small) - corners).max() < _REPEAT_MOTION:
-        return False  # the camera hardly moved: the two tests cannot be told apart
-    height, width = grey.shape
-    moved = cv2.warpPerspective(previous, small, (width, height), flags=cv2.INTER_LINEAR)
-    inside = cv2.warpPerspective(np.full_like(previous, 255), small, (width, height),
-                                 flags=cv2.INTER_NEAREST)
-    if cv2.countNonZero(inside) < inside.size // 4:
-        return False
-    still = cv2.mean(cv2.absdiff(grey, previous), mask=inside)[0]
-    return cv2.mean(cv2.absdiff(grey, moved), mask=inside)[0] < still
-
-
-# Below this motion (estimation-image pixels) a repeat and a still camera look alike.
-_REPEAT_MOTION = 0.25
-
-
 def _gyro_step(segment: _Segment, decision: FreezeDecision,
                motion: Optional[Motion]) -> Optional[Tuple[Motion, str, FreezeDecision]]:
     """
