@@ -241,6 +241,10 @@ def cpu_seconds(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
+def _interruptible() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def interrupt(command, cwd, busy=2.0):
     """
     Start a console script, send it SIGINT (Ctrl-C) once it is at work, and wait for its end.
@@ -253,8 +257,11 @@ def interrupt(command, cwd, busy=2.0):
     :param busy: CPU seconds before the SIGINT
     :return: exit status, stdout, stderr
     """
+    # As from a terminal: a job started in the background by a script (as CI may run this)
+    # inherits SIGINT ignored, and a process that ignores it is right to go on.
     process = subprocess.Popen([str(BIN / command[0]), *map(str, command[1:])], cwd=cwd,
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=_interruptible)
     deadline = time.monotonic() + 60.0
     while process.poll() is None and cpu_seconds(process.pid) < busy and \
             time.monotonic() < deadline:
