@@ -397,7 +397,10 @@ class Stabilizer:
             correction=correction, warp=warp, tag=frame.tag)
 
 
+# The jump limits a measurement that agrees with the gyro may pass: a fast turn.
 _LIMITS = (FreezeReason.SCALE, FreezeReason.ROTATION, FreezeReason.TX, FreezeReason.TY)
+
+
 def _gyro_step(segment: _Segment, decision: FreezeDecision,
                motion: Optional[Motion]) -> Optional[Tuple[Motion, str, FreezeDecision]]:
     """
