@@ -20,9 +20,10 @@ Geometry convention, followed by every module:
 from .config import (CompensationConfig, EstimationConfig, FreezeConfig, ImuConfig,
                      IntentionConfig, parameter_specs, ParameterSpec, StabilizerConfig)
 from .estimation import MotionEstimate
+from .frame import StabilizedFrame
 from .freeze import FreezeDecision
 from .geometry import image_center, Motion
-from .stabilizer import StabilizedFrame, Stabilizer
+from .stabilizer import Stabilizer
 
 __all__ = [
     'CompensationConfig', 'EstimationConfig', 'FreezeConfig', 'FreezeDecision', 'ImuConfig',

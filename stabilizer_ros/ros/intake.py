@@ -10,6 +10,8 @@ import threading
 import time
 from typing import Any, Deque, Dict, Optional, Tuple
 
+import numpy as np
+
 from ..bridge.settings import Settings
 from ..core.gyro_fusion import FusionStatus
 from ..core.gyro_sync import SyncReport
@@ -98,6 +100,42 @@ class Intake:
             self.stopping = True
             self.lock.notify()
 
+    def report(self) -> Tuple[Dict[str, str], int]:
+        """
+        Return the diagnostics figures since the last report, and the count of lost frames.
+
+        :return: ``(values, problems)``: the key-value figures, and the frames dropped or
+            rejected since the start
+        """
+        with self.lock:
+            now = time.monotonic()
+            last_in, last_out, last_time = self.reported
+            period = max(now - last_time, 1e-9)
+            timings = np.array(self.processing) * 1e3
+            values = {
+                'input_rate_hz': f'{(self.frames_in - last_in) / period:.1f}',
+                'output_rate_hz': f'{(self.frames_out - last_out) / period:.1f}',
+                'processing_ms_median': f'{np.median(timings):.2f}' if timings.size else 'nan',
+                'processing_ms_p95': (f'{np.percentile(timings, 95):.2f}' if timings.size
+                                      else 'nan'),
+                'frames_in': str(self.frames_in), 'frames_out': str(self.frames_out),
+                'frames_frozen': str(self.frozen), 'frames_dropped': str(self.dropped),
+                'frames_rejected': str(sum(self.rejected.values())),
+                'frames_compressed': str(self.compressed),
+                'compression_failed': str(self.compression_failed),
+                'imu_samples': str(self.imu_in), 'imu_refused': str(self.imu_refused),
+                'frames_gyro': str(self.frames_gyro),
+            }
+            values.update({f'imu_{key}': _diagnostic_text(value)
+                           for key, value in self.gyro_sync.figures().items()})
+            values.update(_fusion_values(self.gyro_fusion))
+            values.update({f'rejected.{reason}': str(count)
+                           for reason, count in sorted(self.rejected.items())})
+            values.update({f'segment_breaks.{reason}': str(count) for reason, count in
+                           sorted(self.segment_breaks.items())})
+            self.reported = (self.frames_in, self.frames_out, now)
+            return values, self.dropped + sum(self.rejected.values())
+
     def offer_settings(self, settings: Settings) -> None:
         """Hand accepted settings to the worker, for its next frame (a newer offer replaces)."""
         with self.lock:
@@ -108,3 +146,21 @@ class Intake:
         with self.lock:
             settings, self.pending = self.pending, None
         return settings
+
+
+def _diagnostic_text(value: Any) -> str:
+    """Write a figure as a diagnostics value: a list space-separated, None as nan."""
+    if isinstance(value, list):
+        return ' '.join(_diagnostic_text(item) for item in value)
+    if isinstance(value, bool):
+        return str(value).lower()
+    return 'nan' if value is None else str(value)
+
+
+def _fusion_values(status: Optional[FusionStatus]) -> Dict[str, str]:
+    """Return the diagnostics of the gyro's bias estimate and its agreement with vision."""
+    if status is None:
+        return {}
+    return {'gyro_bias': ' '.join(f'{value:.5f}' for value in status.bias),
+            'gyro_bias_samples': str(status.samples),
+            'gyro_agreement': f'{status.agreement:.3f}', 'frames_fused': str(status.fused)}

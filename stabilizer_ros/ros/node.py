@@ -10,7 +10,7 @@ counted.
 import array
 import threading
 import time
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, List, Optional, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Quaternion, Transform, TransformStamped, Vector3
@@ -35,8 +35,7 @@ from ..bridge.settings import all_specs, NODE_NAME, Settings
 from ..bridge.stream import ImageStream, StreamFrame
 from ..core import Stabilizer
 from ..core.estimation import check_available
-from ..core.gyro_fusion import FusionStatus
-from ..core.stabilizer import StepSource
+from ..core.frame import StepSource
 
 _WAITING_INTERVAL = 5.0  # seconds between the lines saying what input the node waits for
 _ACK_TIMEOUT = 3.0  # seconds to wait for subscribers to acknowledge the last frames
@@ -53,15 +52,6 @@ def _image_data(data: np.ndarray) -> array.array:
     buffer = array.array('B')
     buffer.frombytes(data)
     return buffer
-
-
-def _diagnostic_text(value: Any) -> str:
-    """Write a figure as a diagnostics value: a list space-separated, None as nan."""
-    if isinstance(value, list):
-        return ' '.join(_diagnostic_text(item) for item in value)
-    if isinstance(value, bool):
-        return str(value).lower()
-    return 'nan' if value is None else str(value)
 
 
 def _size(image: np.ndarray) -> Tuple[int, int]:
@@ -436,38 +426,10 @@ class StabilizerNode(Node):
             self._intake.compressed += 1
 
     def _publish_diagnostics(self) -> None:
-        stats = self._intake
-        with stats.lock:
-            now = time.monotonic()
-            last_in, last_out, last_time = stats.reported
-            period = max(now - last_time, 1e-9)
-            timings = np.array(stats.processing) * 1e3
-            values = {
-                'input_rate_hz': f'{(stats.frames_in - last_in) / period:.1f}',
-                'output_rate_hz': f'{(stats.frames_out - last_out) / period:.1f}',
-                'processing_ms_median': f'{np.median(timings):.2f}' if timings.size else 'nan',
-                'processing_ms_p95': (f'{np.percentile(timings, 95):.2f}' if timings.size
-                                      else 'nan'),
-                'frames_in': str(stats.frames_in), 'frames_out': str(stats.frames_out),
-                'frames_frozen': str(stats.frozen), 'frames_dropped': str(stats.dropped),
-                'frames_rejected': str(sum(stats.rejected.values())),
-                'frames_compressed': str(stats.compressed),
-                'compression_failed': str(stats.compression_failed),
-                'imu_samples': str(stats.imu_in), 'imu_refused': str(stats.imu_refused),
-                'frames_gyro': str(stats.frames_gyro),
-            }
-            values.update({f'imu_{key}': _diagnostic_text(value)
-                           for key, value in stats.gyro_sync.figures().items()})
-            values.update(_fusion_values(stats.gyro_fusion))
-            values.update({f'rejected.{reason}': str(count)
-                           for reason, count in sorted(stats.rejected.items())})
-            values.update({f'segment_breaks.{reason}': str(count) for reason, count in
-                           sorted(stats.segment_breaks.items())})
-            problems = stats.dropped + sum(stats.rejected.values())
-            stats.reported = (stats.frames_in, stats.frames_out, now)
+        values, problems = self._intake.report()
         values['input_topic'] = self._input_topic
         values['camera_info_topic'] = self._camera_info_topic
-        with stats.lock:
+        with self._intake.lock:
             values['camera_info_mismatched'] = str(self._cameras.mismatched)
         waiting = self._input is None
         message = ('frames dropped or rejected' if problems
@@ -507,15 +469,6 @@ class StabilizerNode(Node):
                                    self._compressed_pub,
                                    *self._motion_pubs.values()]]
         return all(acked)
-
-
-def _fusion_values(status: Optional[FusionStatus]) -> Dict[str, str]:
-    """Return the diagnostics of the gyro's bias estimate and its agreement with vision."""
-    if status is None:
-        return {}
-    return {'gyro_bias': ' '.join(f'{value:.5f}' for value in status.bias),
-            'gyro_bias_samples': str(status.samples),
-            'gyro_agreement': f'{status.agreement:.3f}', 'frames_fused': str(status.fused)}
 
 
 def _never_called(msg: Any) -> None:
