@@ -94,13 +94,14 @@ class Compensator:
         theta_bound = _ROTATION_SHARE * min(margin_x * zoom / half_height,
                                             margin_y * zoom / half_width)
 
+        # The largest box, expanded: (R(-theta) t bounded as above) reduces to these terms.
+        crop_x, crop_y = half_width / zoom, half_height / zoom
+
         def translation(log_scale: float, theta: float) -> Tuple[float, float]:
-            scale, cos, sin = math.exp(log_scale), math.cos(theta), abs(math.sin(theta))
-            room_x = scale * seen_width - (half_width * cos + half_height * sin) / zoom
-            room_y = scale * seen_height - (half_width * sin + half_height * cos) / zoom
-            determinant = cos * cos - sin * sin
-            return (max(0.0, (cos * room_x - sin * room_y) / determinant),
-                    max(0.0, (cos * room_y - sin * room_x) / determinant))
+            cos, sin = math.cos(theta), abs(math.sin(theta))
+            stretch = math.exp(log_scale) / (cos * cos - sin * sin)
+            return (max(0.0, stretch * (seen_width * cos - seen_height * sin) - crop_x),
+                    max(0.0, stretch * (seen_height * cos - seen_width * sin) - crop_y))
 
         return Tube(scale_bound, theta_bound, translation)
 

@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 import functools
+from operator import add, sub
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -133,9 +134,8 @@ class CropAwareIntention:
                 for end, rate, width in zip(trend, self._pan(paths, position, slope), unit)]
         zoom, roll = (self._inside(free[row], targets[row], [unit[row]] * self.horizon,
                                    *ends[row]) for row in (0, 1))
-        rooms = list(zip(*(tube.translation(zoom_value - zoom_target, roll_value - roll_target)
-                           for zoom_value, zoom_target, roll_value, roll_target
-                           in zip(zoom, targets[0], roll, targets[1]))))
+        rooms = list(zip(*map(tube.translation, map(sub, zoom, targets[0]),
+                              map(sub, roll, targets[1]))))
         # Only the frame's own translation is wanted; its zoom and roll set every room.
         tx, ty = (self._inside(free[row], targets[row], rooms[row - 2], *ends[row], whole=False)
                   for row in (2, 3))
@@ -179,8 +179,7 @@ class CropAwareIntention:
         end_high = max(min(target[-1] + room[-1], trend + band), end_low)
         if end_low <= free[-1] <= end_high and _within(free, target, room):
             return free
-        low = [value - width for value, width in zip(target, room)]
-        high = [value + width for value, width in zip(target, room)]
+        low, high = list(map(sub, target, room)), list(map(add, target, room))
         low[-1], high[-1] = end_low, end_high
         solution = self._pinned(free, low, high)
         return [lo if value < lo else hi if value > hi else value
