@@ -2,7 +2,7 @@
 
 from dataclasses import dataclass
 import functools
-from operator import add, sub
+from operator import sub
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -172,39 +172,34 @@ class CropAwareIntention:
 
         Each frame's value stays within ``room`` of the target; the last frame's also within
         ``band`` of the trend. A solution that leaves is solved again with frames pinned to
-        the wall (:meth:`_pinned`). The rows are short, so plain Python beats array calls.
-        Unless ``whole``, only the first frame's value is sure to be kept inside.
+        the wall it leaves by, until none leaves; each round pins the frames at least
+        :data:`_PIN_SHARE` as far outside as the furthest one. The rows are short, so plain
+        Python beats array calls, and each pass over a row does as much as it can: the first
+        tells whether the free solution stays inside. Unless ``whole``, only the first
+        frame's value is sure to be kept inside.
         """
         end_low = min(max(target[-1] - room[-1], trend - band), target[-1] + room[-1])
         end_high = max(min(target[-1] + room[-1], trend + band), end_low)
-        if end_low <= free[-1] <= end_high and _within(free, target, room):
-            return free
-        low, high = list(map(sub, target, room)), list(map(add, target, room))
-        low[-1], high[-1] = end_low, end_high
-        solution = self._pinned(free, low, high)
-        return [lo if value < lo else hi if value > hi else value
-                for lo, value, hi in zip(low, solution if whole else solution[:1], high)]
-
-    def _pinned(self, free: List[float], low: List[float], high: List[float]) -> List[float]:
-        """
-        Solve one row again with frames pinned to the wall they leave by, until none leaves.
-
-        Each round pins the frames at least :data:`_PIN_SHARE` as far outside as the furthest
-        one. The rows are short, so plain Python beats array calls here.
-        """
+        last = len(free) - 1
         inverse = self._inverse_rows
         walls: Dict[int, float] = {}
         solution = free
         for _ in range(self.horizon):
             # How far each frame is outside; only the positive distances count.
-            outside = [lo - value if value < lo else value - hi
-                       for lo, value, hi in zip(low, solution, high)]
+            outside = [aim - width - value if value < aim - width else value - (aim + width)
+                       for value, aim, width in zip(solution, target, room)]
+            value = solution[last]
+            outside[last] = end_low - value if value < end_low else value - end_high
             worst = max(outside)
+            if worst <= 0.0:
+                return solution
             if worst <= 1e-12:
                 break
             share = _PIN_SHARE * worst
             for frame in [frame for frame, distance in enumerate(outside) if distance >= share]:
-                walls[frame] = low[frame] if solution[frame] < low[frame] else high[frame]
+                aim, width = target[frame], room[frame]
+                low, high = (end_low, end_high) if frame == last else (aim - width, aim + width)
+                walls[frame] = low if solution[frame] < low else high
             frames = list(walls)
             weights = _solve([[inverse[i][j] for j in frames] for i in frames],
                              [walls[i] - free[i] for i in frames])
@@ -213,7 +208,14 @@ class CropAwareIntention:
                 # The inverse is symmetric: its row is the pinned frame's column.
                 solution = [value + weight * column
                             for value, column in zip(solution, inverse[frame])]
-        return solution
+        clamped = [aim - width if value < aim - width else aim + width if value > aim + width
+                   else value for value, aim, width in zip(solution[:last + 1 if whole else 1],
+                                                           target, room)]
+        if whole or not last:
+            value = solution[last]
+            clamped[last] = end_low if value < end_low else end_high if value > end_high \
+                else value
+        return clamped
 
     def _target(self, paths: np.ndarray, position: int) -> np.ndarray:
         """Return the measured path over the horizon, predicted beyond what is seen."""
@@ -306,11 +308,3 @@ def _solve_small(matrix: List[List[float]], rhs: List[float]) -> List[float]:
     result = last / fourth
     # sum() of one product, as in _solve: 0 + product.
     return [(rhs[0] - sum((second * result,))) / first, result]
-
-
-def _within(values: List[float], target: List[float], room: Sequence[float]) -> bool:
-    """Tell whether every value lies within its room of its target (a loop: it stops early)."""
-    for value, aim, width in zip(values, target, room):
-        if not aim - width <= value <= aim + width:
-            return False
-    return True
