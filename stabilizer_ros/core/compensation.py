@@ -94,7 +94,8 @@ class Compensator:
         theta_bound = _ROTATION_SHARE * min(margin_x * zoom / half_height,
                                             margin_y * zoom / half_width)
 
-        # The largest box, expanded: (R(-theta) t bounded as above) reduces to these terms.
+        # Solved for the largest box, the crop's own terms divide out: |tx| <= s (W c - H |sn|)
+        # / (c^2 - sn^2) - w / z, and |ty| <= s (H c - W |sn|) / (c^2 - sn^2) - h / z.
         crop_x, crop_y = half_width / zoom, half_height / zoom
 
         def translation(log_scale: float, theta: float) -> Tuple[float, float]:
