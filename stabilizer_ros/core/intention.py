@@ -209,7 +209,7 @@ class CropAwareIntention:
                 solution = [value + weight * column
                             for value, column in zip(solution, inverse[frame])]
         clamped = [aim - width if value < aim - width else aim + width if value > aim + width
-                   else value for value, aim, width in zip(solution[:last + 1 if whole else 1],
+                   else value for value, aim, width in zip(solution if whole else solution[:1],
                                                            target, room)]
         if whole or not last:
             value = solution[last]
