@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import math
 from typing import Deque, List, Optional, Tuple
 
+import cv2
 import numpy as np
 
 from .config import ImuConfig
@@ -69,19 +70,20 @@ class GyroFusion:
         """
         self.config = config
         self._samples = 0
-        self._first: List[np.ndarray] = []
+        self._first: List[Tuple[float, ...]] = []
         self._agreement: Deque[bool] = deque(maxlen=_AGREEMENT_WINDOW)
-        self._bias = np.zeros(3)
-        self._spread = np.zeros(3)
-        self._residual = np.zeros(4)  # low-passed (log_scale, theta, tx, ty)
+        # Per axis, in floats: numpy's per-call cost is far above the arithmetic on 3-vectors.
+        self._bias: Tuple[float, ...] = (0.0,) * 3
+        self._spread: Tuple[float, ...] = (0.0,) * 3
+        self._residual: Tuple[float, ...] = (0.0,) * 4  # low-passed (log_scale, theta, tx, ty)
         self._size: Optional[Tuple[int, int]] = None
         self._fused = 0
-        self._response: Optional[Tuple[tuple, np.ndarray]] = None
+        self._response: Optional[Tuple[tuple, Tuple[Tuple[float, ...], ...]]] = None
 
     @property
     def bias(self) -> np.ndarray:
         """Return the bias estimate taken off the rates (IMU frame, rad/s)."""
-        return self._bias.copy()
+        return np.array(self._bias)
 
     def status(self) -> FusionStatus:
         """
@@ -90,8 +92,7 @@ class GyroFusion:
         :return: the bias, the samples behind it, the agreement and the frames fused
         """
         agreement = float(np.mean(self._agreement)) if self._agreement else math.nan
-        return FusionStatus(tuple(float(value) for value in self._bias), self._samples,
-                            agreement, self._fused)
+        return FusionStatus(self._bias, self._samples, agreement, self._fused)
 
     def fuse(self, estimate: MotionEstimate, matches: Optional[Tuple[np.ndarray, np.ndarray]],
              homography: np.ndarray, interval: float, gyro: Motion,
@@ -113,26 +114,28 @@ class GyroFusion:
                 or len(matches[0]) < _MIN_MATCHES or interval <= 0.0:
             return None
         if size != self._size:  # a new stream: the residual was in other pixels
-            self._size, self._residual = size, np.zeros(4)
-        before, after = matches
-        origin = complex(*center)
-        points = [_complex(values) - origin
-                  for values in (before, _transform(homography, before), after)]
-        on_points, _ = _similarity(points[0], points[1])
+            self._size, self._residual = size, (0.0,) * 4
+        before, after = (np.asarray(points, dtype=np.float64).reshape(-1, 2)
+                         for points in matches)
+        mapped = cv2.perspectiveTransform(before.reshape(-1, 1, 2), homography).reshape(-1, 2)
+        sums = _Sums((before, mapped, after), center)
+        on_points, _ = sums.similarity(0, 1)
         # The residual takes the gyro's points to the tracked ones; more than one similarity
         # leaves is parallax (near objects) or a bad track.
-        residual, spread = _similarity(points[1], points[2])
+        residual, spread = sums.similarity(1, 2)
         agreed = spread <= _RIGID_RMS and agrees(estimate.motion, on_points, size)
         self._agreement.append(agreed)
         if not agreed:
             return None
-        vector = residual.vector()
+        vector = (math.log(residual.scale), residual.theta, residual.tx, residual.ty)
         self._learn_bias(vector, interval, intrinsics, camera_from_imu, center)
-        self._residual += self.config.fusion_gain * (vector - self._residual)
+        gain = self.config.fusion_gain
+        self._residual = tuple(low + gain * (value - low)
+                               for low, value in zip(self._residual, vector))
         self._fused += 1
         return gyro.then(Motion.from_vector(self._residual))
 
-    def _learn_bias(self, residual: np.ndarray, interval: float, intrinsics: np.ndarray,
+    def _learn_bias(self, residual: Tuple[float, ...], interval: float, intrinsics: np.ndarray,
                     camera_from_imu: np.ndarray, center: Center) -> None:
         """
         Take one bias sample from a residual: a clipped running mean of the samples.
@@ -141,25 +144,31 @@ class GyroFusion:
         the mean by its deviation clipped to :data:`_BIAS_SPREAD` spreads, over the last
         :data:`_BIAS_WINDOW` or so.
         """
-        sample = self._bias + self._rates(intrinsics, camera_from_imu, center) @ residual[1:] \
-            / interval
+        rates = self._rates(intrinsics, camera_from_imu, center)
+        _, theta, tx, ty = residual
+        sample = tuple(bias + (row[0] * theta + row[1] * tx + row[2] * ty) / interval
+                       for bias, row in zip(self._bias, rates))
         self._samples += 1
         if self._samples <= _BIAS_START:
             self._first.append(sample)
             if self._samples == _BIAS_START:
                 first = np.array(self._first)
-                self._bias = np.median(first, axis=0)
-                self._spread = 1.4826 * np.median(np.abs(first - self._bias), axis=0)
+                median = np.median(first, axis=0)
+                self._bias = tuple(median.tolist())
+                self._spread = tuple((1.4826 * np.median(np.abs(first - median), axis=0)).tolist())
             return
         weight = 1.0 / min(self._samples, _BIAS_WINDOW)
-        limit = _BIAS_SPREAD * np.maximum(self._spread, _LEAST_SPREAD)
-        deviation = np.clip(sample - self._bias, -limit, limit)
-        self._bias = self._bias + weight * deviation
-        # The mean absolute deviation of a normal spread is 0.8 of it.
-        self._spread += weight * (1.2533 * np.abs(deviation) - self._spread)
+        bias, spread = [], []
+        for value, mean, width in zip(sample, self._bias, self._spread):
+            limit = _BIAS_SPREAD * max(width, _LEAST_SPREAD)
+            deviation = min(max(value - mean, -limit), limit)
+            bias.append(mean + weight * deviation)
+            # The mean absolute deviation of a normal spread is 0.8 of it.
+            spread.append(width + weight * (1.2533 * abs(deviation) - width))
+        self._bias, self._spread = tuple(bias), tuple(spread)
 
     def _rates(self, intrinsics: np.ndarray, camera_from_imu: np.ndarray,
-               center: Center) -> np.ndarray:
+               center: Center) -> Tuple[Tuple[float, ...], ...]:
         """
         Return the matrix taking a residual's ``(theta, tx, ty)`` to the gyro's extra rotation.
 
@@ -174,7 +183,8 @@ class GyroFusion:
                                            @ np.linalg.inv(intrinsics), center)
                 columns.append(np.array((motion.theta, motion.tx, motion.ty)) / _ROTATION_STEP)
             # Vision against the gyro is the rotation the gyro measured too much, turned about.
-            self._response = (key, -camera_from_imu.T @ np.linalg.inv(np.column_stack(columns)))
+            matrix = -camera_from_imu.T @ np.linalg.inv(np.column_stack(columns))
+            self._response = (key, tuple(map(tuple, matrix.tolist())))
         return self._response[1]
 
 
@@ -202,25 +212,45 @@ def tracked_moving(estimator: MotionEstimator, grey: np.ndarray, predicted: np.n
     return None
 
 
-def _transform(homography: np.ndarray, points: np.ndarray) -> np.ndarray:
-    mapped = np.column_stack((points, np.ones(len(points)))) @ homography.T
-    return mapped[:, :2] / mapped[:, 2:]
-
-
-def _complex(points: np.ndarray) -> np.ndarray:
-    return points[:, 0] + 1j * points[:, 1]
-
-
-def _similarity(before: np.ndarray, after: np.ndarray) -> Tuple[Motion, float]:
+class _Sums:
     """
-    Fit the least-squares similarity taking points to points (complex, about the centre).
+    The sums behind least-squares similarities between sets of the same points.
 
-    :return: the motion and the RMS distance it leaves, pixels
+    One matrix product gives every set's coordinate sums and every pair's cross products, so
+    each fit is a few float operations, whatever the number of points.
     """
-    mean_before, mean_after = before.mean(), after.mean()
-    centred = before - mean_before
-    a = (np.conj(centred) @ (after - mean_after)) / (np.conj(centred) @ centred).real
-    b = mean_after - a * mean_before
-    left = after - a * before - b
-    spread = math.sqrt(float((left.real @ left.real + left.imag @ left.imag) / len(left)))
-    return Motion(abs(a), math.atan2(a.imag, a.real), b.real, b.imag), spread
+
+    def __init__(self, sets: Tuple[np.ndarray, ...], center: Center) -> None:
+        """
+        Take the sums over point sets.
+
+        :param sets: Nx2 arrays of the same points (pixels)
+        :param center: the image centre the similarities are taken about
+        """
+        columns = np.concatenate((*sets, np.ones((len(sets[0]), 1))), axis=1)
+        self._products = (columns.T @ columns).tolist()
+        self._center = complex(*center)
+
+    def similarity(self, first: int, second: int) -> Tuple[Motion, float]:
+        """
+        Fit the similarity taking the points of one set to another, about the centre.
+
+        :param first: the index of the set the points come from
+        :param second: the index of the set they go to
+        :return: the motion and the RMS distance it leaves, pixels
+        """
+        products = self._products
+        count = products[-1][-1]
+        x, y, u, v = 2 * first, 2 * first + 1, 2 * second, 2 * second + 1
+        before = complex(products[x][-1], products[y][-1]) / count
+        after = complex(products[u][-1], products[v][-1]) / count
+        # Sums over the points less their means: |before|², |after|² and conj(before) after.
+        norm_before = products[x][x] + products[y][y] - count * abs(before) ** 2
+        norm_after = products[u][u] + products[v][v] - count * abs(after) ** 2
+        cross = complex(products[x][u] + products[y][v], products[x][v] - products[y][u]) \
+            - count * before.conjugate() * after
+        a = cross / norm_before
+        b = after - self._center - a * (before - self._center)
+        left = max(norm_after - abs(cross) ** 2 / norm_before, 0.0)
+        return Motion(abs(a), math.atan2(a.imag, a.real), b.real, b.imag), \
+            math.sqrt(left / count)
