@@ -99,13 +99,19 @@ class Gyro:
         last = min(bisect.bisect_left(stamps, end) + 1, len(stamps))
         return stamps[first:last], self._rates[first:last]
 
-    def samples(self) -> Tuple[np.ndarray, np.ndarray]:
+    def samples(self, start: float = -math.inf,
+                end: float = math.inf) -> Tuple[np.ndarray, np.ndarray]:
         """
-        Return a copy of the samples kept, oldest first.
+        Return a copy of the samples kept between two IMU times, oldest first.
 
+        :param start: IMU time; the last sample before it is the first returned
+        :param end: IMU time; the first sample at or after it is the last returned
         :return: the stamps (IMU time) and the Nx3 rates (IMU frame)
         """
-        return np.array(self._stamps), np.array(self._rates).reshape(-1, 3)
+        first = max(bisect.bisect_left(self._stamps, start) - 1, 0)
+        last = bisect.bisect_left(self._stamps, end) + 1
+        return np.array(self._stamps[first:last]), \
+            np.array(self._rates[first:last]).reshape(-1, 3)
 
     def __len__(self) -> int:
         """Return how many samples are kept."""
@@ -185,10 +191,13 @@ class Gyro:
         :param max_gap: the longest interval between samples integrated over, seconds
         :return: ``K Dᵀ K⁻¹``, or None when the samples do not cover the interval
         """
-        rotation = self.rotation(start, end, max_gap)
-        if rotation is None:
+        span = self._span(start, end, max_gap)
+        if span is None:
             return None
-        return intrinsics @ rotation.T @ _inverse(intrinsics)
+        # K Dᵀ K⁻¹ with D = C S Cᵀ: (K C) Sᵀ (Cᵀ K⁻¹), the outer two computed once.
+        before, after = _pixel_rotation(tuple(intrinsics.ravel().tolist()),
+                                        tuple(self.camera_from_imu.ravel().tolist()))
+        return before @ _integrated(*span, self.bias.tolist()).T @ after
 
 
 def _floats(rate: Sequence[float]) -> Tuple[float, float, float]:
@@ -254,6 +263,16 @@ def _cached_inverse(values: Tuple[float, ...]) -> np.ndarray:
     return inverse
 
 
+@functools.lru_cache(maxsize=8)
+def _pixel_rotation(intrinsics: Tuple[float, ...],
+                    camera_from_imu: Tuple[float, ...]) -> Tuple[np.ndarray, np.ndarray]:
+    """Return ``K C`` and ``Cᵀ K⁻¹``, which turn an IMU-frame rotation into a homography."""
+    matrix, rotation = np.reshape(intrinsics, (3, 3)), np.reshape(camera_from_imu, (3, 3))
+    before, after = matrix @ rotation, rotation.T @ np.linalg.inv(matrix)
+    before.flags.writeable = after.flags.writeable = False
+    return before, after
+
+
 def rotation_motion(prev_from_cur: np.ndarray, intrinsics: np.ndarray,
                     center: Center) -> Motion:
     """
@@ -276,31 +295,37 @@ def homography_motion(homography: np.ndarray, center: Center) -> Motion:
     :return: the least-squares similarity
     """
     cx, cy = center
-    points, mean_before, weights = _grid(float(cx), float(cy))
-    mapped = homography @ points
+    points, fit, mean_before = _grid(float(cx), float(cy))
     # Least squares in complex form about the centre: after - c = a (before - c) + b, with
     # the grid's own terms computed once: ``a = Σ w (after - c)``, ``b = mean(after - c) -
-    # a mean(before - c)``.
-    after = (mapped[0] + 1j * mapped[1]) / mapped[2] - complex(cx, cy)
-    a = complex(weights @ after)
-    b = complex(after.mean()) - a * mean_before
+    # a mean(before - c)``, each linear in the mapped points' coordinates.
+    a_real, a_imag, mean_x, mean_y = (fit @ cv2.perspectiveTransform(points, homography).ravel()
+                                      ).tolist()
+    a = complex(a_real, a_imag)
+    b = complex(mean_x - cx, mean_y - cy) - a * mean_before
     return Motion(abs(a), math.atan2(a.imag, a.real), b.real, b.imag)
 
 
 @functools.lru_cache(maxsize=16)
-def _grid(cx: float, cy: float) -> Tuple[np.ndarray, complex, np.ndarray]:
+def _grid(cx: float, cy: float) -> Tuple[np.ndarray, np.ndarray, complex]:
     """
-    Return the fitting grid about a centre: its homogeneous points and the fit's constants.
+    Return the fitting grid about a centre: its points and the fit's constants.
 
-    :return: 3xN points, the mean of ``before - c``, and each point's weight in ``a``
+    :return: Nx1x2 points; the 4x2N matrix taking the mapped points' ``(x, y)`` to ``a`` (real
+        and imaginary parts) and to their mean; and the mean of ``before - c``
     """
     xs, ys = np.meshgrid(np.linspace(0.0, 2.0 * cx, _GRID), np.linspace(0.0, 2.0 * cy, _GRID))
-    points = np.vstack((xs.ravel(), ys.ravel(), np.ones(xs.size)))
-    before = points[0] + 1j * points[1] - complex(cx, cy)
+    points = np.stack((xs.ravel(), ys.ravel()), axis=-1).reshape(-1, 1, 2)
+    before = xs.ravel() + 1j * ys.ravel() - complex(cx, cy)
     offsets = np.conj(before - before.mean())
     weights = offsets / (offsets @ np.conj(offsets))
-    points.flags.writeable = weights.flags.writeable = False
-    return points, complex(before.mean()), weights
+    # The weights sum to zero, so ``a = Σ w after`` needs no centre taken off.
+    fit = np.zeros((4, 2 * xs.size))
+    fit[0, 0::2], fit[0, 1::2] = weights.real, -weights.imag
+    fit[1, 0::2], fit[1, 1::2] = weights.imag, weights.real
+    fit[2, 0::2] = fit[3, 1::2] = 1.0 / xs.size
+    points.flags.writeable = fit.flags.writeable = False
+    return points, fit, complex(before.mean())
 
 
 def camera_from_imu(config: ImuConfig) -> np.ndarray:

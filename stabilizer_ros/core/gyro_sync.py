@@ -123,7 +123,7 @@ class OffsetSync:
         self.center, self.search = float(center), float(search)
         self.camera_from_imu = np.asarray(camera_from_imu, dtype=np.float64)
         # Rows of (start, end, x, y, z): each interval's visual mean rate, camera frame.
-        self._frames: Deque[np.ndarray] = deque(maxlen=SPAN)
+        self._frames: Deque[Tuple[float, ...]] = deque(maxlen=SPAN)
         self._added = 0
         self.report = SyncReport()
 
@@ -145,7 +145,10 @@ class OffsetSync:
         self.add(start, end, motion, intrinsics, center)
         if not self.due() or not gyro.reaches(end):
             return None
-        return self.estimate(*gyro.samples(), end + gyro.time_offset)
+        # The samples any offset searched reaches, no more: copying all costs more than the search.
+        samples = gyro.samples(self._frames[0][0] + self.center - self.search,
+                               self._frames[-1][1] + self.center + self.search)
+        return self.estimate(*samples, end + gyro.time_offset)
 
     def add(self, start: float, end: float, motion: Motion, intrinsics: np.ndarray,
             center: Center) -> None:
@@ -160,9 +163,11 @@ class OffsetSync:
         """
         if not end > start or (self._frames and start < self._frames[-1][0]):
             self._frames.clear()
-        inverse = _inverse_jacobian(tuple(map(tuple, intrinsics)), tuple(map(float, center)))
-        rotation = inverse @ (motion.tx, motion.ty, motion.theta)
-        self._frames.append(np.concatenate(((start, end), rotation / (end - start))))
+        inverse = _inverse_jacobian(tuple(intrinsics.ravel().tolist()),
+                                    (float(center[0]), float(center[1])))
+        tx, ty, theta, interval = motion.tx, motion.ty, motion.theta, end - start
+        self._frames.append((start, end, *((row[0] * tx + row[1] * ty + row[2] * theta)
+                                           / interval for row in inverse)))
         self._added += 1
 
     def due(self) -> bool:
@@ -305,12 +310,12 @@ def _correlation(first: np.ndarray, second: np.ndarray) -> float:
 
 
 @functools.lru_cache(maxsize=8)
-def _inverse_jacobian(intrinsics: Tuple[Tuple[float, ...], ...],
-                      center: Tuple[float, float]) -> np.ndarray:
-    """Return the map from a small motion's ``(tx, ty, theta)`` to the rotation vector."""
-    matrix = np.array(intrinsics)
+def _inverse_jacobian(intrinsics: Tuple[float, ...],
+                      center: Tuple[float, float]) -> Tuple[Tuple[float, ...], ...]:
+    """Return the map from a small motion's ``(tx, ty, theta)`` to the rotation vector (rows)."""
+    matrix = np.reshape(intrinsics, (3, 3))
     columns = []
     for axis in range(3):
         motion = rotation_motion(rotation_about(axis, _PROBE), matrix, center)
         columns.append(np.array((motion.tx, motion.ty, motion.theta)) / _PROBE)
-    return np.linalg.inv(np.column_stack(columns))
+    return tuple(map(tuple, np.linalg.inv(np.column_stack(columns)).tolist()))
