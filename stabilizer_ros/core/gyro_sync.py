@@ -29,7 +29,7 @@ from .gyro import Gyro, rotation_about, rotation_motion, rotation_vector
 SPAN = 120
 MIN_FRAMES = 45
 # The search re-runs every this many frames added (the cost is paid once per run), four
-# times as often until it converges.
+# times as often until it converges (and twice as seldom after each that found nothing).
 EVERY = 60
 COARSE_STEP = 0.004  # s between the offsets of the coarse scan
 # The parabola is fitted to the cost at these offsets about the coarse minimum.
@@ -48,6 +48,9 @@ _MOUNT_GAIN = 2.0
 _CONVERGED = 0.001
 _FOLLOW = 0.012
 _PROBE = 1e-3  # rad, the rotation the Jacobian is taken over
+# The longest wait (frames added) between searches after searches that found nothing: a gyro
+# that does not explain the video (another camera's, a wrong topic) costs little then.
+_LONGEST_WAIT = 2 * EVERY
 
 
 class MountStatus:
@@ -125,6 +128,8 @@ class OffsetSync:
         # Rows of (start, end, x, y, z): each interval's visual mean rate, camera frame.
         self._frames: Deque[Tuple[float, ...]] = deque(maxlen=SPAN)
         self._added = 0
+        # Searches in a row that scanned and found nothing: each doubles the wait for the next.
+        self._misses = 0
         self.report = SyncReport()
 
     def observe(self, gyro: Gyro, start: float, end: float, motion: Motion,
@@ -173,6 +178,7 @@ class OffsetSync:
     def due(self) -> bool:
         """Tell whether enough frames came since the last search for a new one."""
         every = EVERY if self.report.converged else EVERY // 4
+        every = min(every << self._misses, _LONGEST_WAIT)
         return len(self._frames) >= MIN_FRAMES and self._added >= every
 
     def estimate(self, stamps: np.ndarray, rates: np.ndarray,
@@ -203,13 +209,20 @@ class OffsetSync:
             return None
         first = max(int(np.searchsorted(stamps, frames[0, 0] + low)) - 1, 0)
         last = int(np.searchsorted(stamps, frames[-1, 1] + high)) + 1
-        integral = _integral(stamps[first:last], rates[first:last])
+        report = self._search(_integral(stamps[first:last], rates[first:last]), frames,
+                              vision, low, high)
+        self._misses = 0 if report is not None else min(self._misses + 1, 8)
+        return report
+
+    def _search(self, integral: Tuple[np.ndarray, np.ndarray], frames: np.ndarray,
+                vision: np.ndarray, low: float, high: float) -> Optional[SyncReport]:
+        """Scan the offsets from ``low`` to ``high``, refine the best; report it if it fits."""
         following = self.report.converged  # then only the scan about the last offset
         if following:
             low = max(low, self.report.offset - _FOLLOW)
             high = min(high, self.report.offset + _FOLLOW)
         offsets = np.linspace(low, high, int(round((high - low) / COARSE_STEP)) + 1)
-        costs, _ = _procrustes(_gyro_rates(integral, frames, offsets), vision)
+        costs = _costs(_gyro_rates(integral, frames, offsets), vision)
         best = int(np.argmin(costs))
         if best in (0, len(offsets) - 1):  # the offset may lie beyond the range
             if following:  # it moved: scan the whole range again next time
@@ -224,14 +237,15 @@ class OffsetSync:
                vision: np.ndarray, offset: float) -> Optional[SyncReport]:
         """Report the agreement and the mount at the offset found."""
         gyro = _gyro_rates(integral, frames, np.array([offset]))[0]
-        cost, fitted = _procrustes(gyro[None], vision)
+        cost = float(_costs(gyro[None], vision)[0])
         spread = float((vision ** 2).sum())
-        if cost[0] > (1.0 - _MIN_EXPLAINED) * spread:
+        if cost > (1.0 - _MIN_EXPLAINED) * spread:
             return None  # the gyro does not explain the visual rotation: no estimate
         configured = gyro @ self.camera_from_imu.T
         difference = vision - configured
-        error = math.degrees(np.linalg.norm(rotation_vector(fitted[0] @ self.camera_from_imu.T)))
-        wrong = error > _MOUNT_ANGLE and (difference ** 2).sum() > _MOUNT_GAIN * cost[0]
+        fitted = _fitted(gyro, vision)
+        error = math.degrees(np.linalg.norm(rotation_vector(fitted @ self.camera_from_imu.T)))
+        wrong = error > _MOUNT_ANGLE and (difference ** 2).sum() > _MOUNT_GAIN * cost
         previous = self.report.offset
         self.report = SyncReport(
             offset=offset, converged=bool(abs(offset - previous) <= _CONVERGED),
@@ -240,7 +254,7 @@ class OffsetSync:
                               for axis in range(3)),
             residual=tuple(np.sqrt((difference ** 2).mean(axis=0)).tolist()),
             mount=MountStatus.WRONG if wrong else MountStatus.OK, mount_error=error,
-            fitted_camera_from_imu=fitted[0], estimates=self.report.estimates + 1,
+            fitted_camera_from_imu=fitted, estimates=self.report.estimates + 1,
             wrong_mounts=self.report.wrong_mounts + wrong)
         return self.report
 
@@ -249,7 +263,7 @@ def _refine(integral: Tuple[np.ndarray, np.ndarray], frames: np.ndarray, vision:
             coarse: float) -> Optional[float]:
     """Fit a parabola to the cost about the coarse minimum; return its vertex, if inside."""
     shifts = FINE_STEP * (np.arange(_FINE_POINTS) - _FINE_POINTS // 2)
-    costs, _ = _procrustes(_gyro_rates(integral, frames, coarse + shifts), vision)
+    costs = _costs(_gyro_rates(integral, frames, coarse + shifts), vision)
     a, b, _ = np.polyfit(shifts, costs, 2)
     if a <= 0.0:
         return None
@@ -274,34 +288,54 @@ def _gyro_rates(integral: Tuple[np.ndarray, np.ndarray], frames: np.ndarray,
     :return: offsets x frames x 3
     """
     stamps, total = integral
-    # Consecutive frames share a stamp: interpolate at each stamp once.
+    # Consecutive frames share a stamp: interpolate at each stamp once, one axis at a time
+    # (numpy gathers single values far faster than rows).
     times, inverse = np.unique(frames[:, :2], return_inverse=True)
-    moved = times[None, :] + offsets[:, None]
+    moved = (times[None, :] + offsets[:, None]).ravel()
     after = np.clip(np.searchsorted(stamps, moved), 1, len(stamps) - 1)
-    weight = ((moved - stamps[after - 1]) / (stamps[after] - stamps[after - 1]))[..., None]
-    values = total[after - 1] * (1.0 - weight) + total[after] * weight
+    before = after - 1
+    weight = (moved - stamps[before]) / (stamps[after] - stamps[before])
+    keep = 1.0 - weight
     inverse = inverse.reshape(-1, 2)
-    rates = (values[:, inverse[:, 1]] - values[:, inverse[:, 0]]) \
-        / (frames[:, 1] - frames[:, 0])[None, :, None]
+    spans = frames[:, 1] - frames[:, 0]
+    rates = np.empty((len(offsets), len(frames), 3))
+    for axis in range(3):
+        column = np.ascontiguousarray(total[:, axis])
+        values = (column[before] * keep + column[after] * weight).reshape(len(offsets), -1)
+        rates[:, :, axis] = (values[:, inverse[:, 1]] - values[:, inverse[:, 0]]) / spans
     return rates - rates.mean(axis=1, keepdims=True)
 
 
-def _procrustes(gyro: np.ndarray, vision: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+def _costs(gyro: np.ndarray, vision: np.ndarray) -> np.ndarray:
     """
-    Fit the best rotation of the gyro's rates onto vision's, at every offset at once.
+    Return what remains of vision's rates after the best rotation of the gyro's onto them.
+
+    The orthogonal Procrustes fit at every offset at once: the residual sum of squares is
+    the two sums of squares less twice the sum of the cross matrix's singular values, the
+    smallest turned negative when the best orthogonal map would be a reflection.
 
     :param gyro: OxFx3, mean removed
     :param vision: Fx3, mean removed
-    :return: the residual sum of squares per offset, and the fitted ``camera_from_imu`` (Ox3x3)
+    :return: the residual sum of squares per offset
     """
     cross = np.transpose(gyro, (0, 2, 1)) @ vision  # the sum of g vᵀ per offset
-    u, singular, vt = np.linalg.svd(cross)
-    sign = np.sign(np.linalg.det(u @ vt))
-    singular[:, 2] *= sign
-    u[:, :, 2] *= sign[:, None]
-    fitted = np.transpose(u @ vt, (0, 2, 1))
-    costs = (gyro ** 2).sum(axis=(1, 2)) + (vision ** 2).sum() - 2.0 * singular.sum(axis=1)
-    return costs, fitted
+    singular = np.linalg.svd(cross, compute_uv=False)
+    singular[:, 2] *= np.sign(np.linalg.det(cross))
+    return np.einsum('ofi,ofi->o', gyro, gyro) + np.einsum('fi,fi->', vision, vision) \
+        - 2.0 * singular.sum(axis=1)
+
+
+def _fitted(gyro: np.ndarray, vision: np.ndarray) -> np.ndarray:
+    """
+    Return the rotation of the gyro's rates that best fits vision's (``camera_from_imu``).
+
+    :param gyro: Fx3, mean removed
+    :param vision: Fx3, mean removed
+    :return: 3x3
+    """
+    u, _, vt = np.linalg.svd(gyro.T @ vision)
+    u[:, 2] *= np.sign(np.linalg.det(u @ vt))
+    return (u @ vt).T
 
 
 def _correlation(first: np.ndarray, second: np.ndarray) -> float:
