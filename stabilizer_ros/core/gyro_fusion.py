@@ -115,8 +115,8 @@ class GyroFusion:
             return None
         if size != self._size:  # a new stream: the residual was in other pixels
             self._size, self._residual = size, (0.0,) * 4
-        before, after = (np.asarray(points, dtype=np.float64).reshape(-1, 2)
-                         for points in matches)
+        before, after = np.asarray(matches[0], dtype=np.float64).reshape(-1, 2), \
+            np.asarray(matches[1], dtype=np.float64).reshape(-1, 2)
         mapped = cv2.perspectiveTransform(before.reshape(-1, 1, 2), homography).reshape(-1, 2)
         sums = _Sums((before, mapped, after), center)
         on_points, _ = sums.similarity(0, 1)
@@ -130,10 +130,11 @@ class GyroFusion:
         vector = (math.log(residual.scale), residual.theta, residual.tx, residual.ty)
         self._learn_bias(vector, interval, intrinsics, camera_from_imu, center)
         gain = self.config.fusion_gain
-        self._residual = tuple(low + gain * (value - low)
-                               for low, value in zip(self._residual, vector))
+        log_scale, theta, tx, ty = (low + gain * (value - low)
+                                    for low, value in zip(self._residual, vector))
+        self._residual = (log_scale, theta, tx, ty)
         self._fused += 1
-        return gyro.then(Motion.from_vector(self._residual))
+        return gyro.then(Motion(math.exp(log_scale), theta, tx, ty))
 
     def _learn_bias(self, residual: Tuple[float, ...], interval: float, intrinsics: np.ndarray,
                     camera_from_imu: np.ndarray, center: Center) -> None:
