@@ -176,7 +176,9 @@ class Gyro:
         if len(stamps) < 2 or stamps[0] > start or stamps[-1] < end:
             return None
         edges = [start, *stamps[1:-1], end]
-        if max(later - earlier for earlier, later in zip(edges, edges[1:])) > max_gap:
+        # No gap between the edges is longer than the interval.
+        if end - start > max_gap and \
+                max(later - earlier for earlier, later in zip(edges, edges[1:])) > max_gap:
             return None
         return stamps, rates, edges
 

@@ -250,6 +250,8 @@ class _Sums:
         norm_after = products[u][u] + products[v][v] - count * abs(after) ** 2
         cross = complex(products[x][u] + products[y][v], products[x][v] - products[y][u]) \
             - count * before.conjugate() * after
+        if not norm_before > 0.0 or cross == 0.0:
+            return Motion(), math.inf  # the points on one spot: no similarity to fit
         a = cross / norm_before
         b = after - self._center - a * (before - self._center)
         left = max(norm_after - abs(cross) ** 2 / norm_before, 0.0)
