@@ -101,7 +101,7 @@ class GyroFusion:
         Fuse a frame's visual measurement with the gyro's, and learn the bias from them.
 
         :param estimate: the tracker's estimate of the frame
-        :param matches: its inlier point pairs, full-resolution pixels
+        :param matches: its inlier point pairs, Nx2 float arrays, full-resolution pixels
         :param homography: the gyro's ``cur_from_prev`` (bias taken off)
         :param interval: seconds since the previous frame
         :param gyro: the similarity of ``homography`` over the whole image
@@ -115,8 +115,7 @@ class GyroFusion:
             return None
         if size != self._size:  # a new stream: the residual was in other pixels
             self._size, self._residual = size, (0.0,) * 4
-        before, after = np.asarray(matches[0], dtype=np.float64).reshape(-1, 2), \
-            np.asarray(matches[1], dtype=np.float64).reshape(-1, 2)
+        before, after = matches
         mapped = cv2.perspectiveTransform(before.reshape(-1, 1, 2), homography).reshape(-1, 2)
         sums = _Sums((before, mapped, after), center)
         on_points, _ = sums.similarity(0, 1)
