@@ -72,6 +72,7 @@ class GyroFusion:
         self._samples = 0
         self._first: List[Tuple[float, ...]] = []
         self._agreement: Deque[bool] = deque(maxlen=_AGREEMENT_WINDOW)
+        self._agreed = 0  # the True among them: the node asks for the share every frame
         # Per axis, in floats: numpy's per-call cost is far above the arithmetic on 3-vectors.
         self._bias: Tuple[float, ...] = (0.0,) * 3
         self._spread: Tuple[float, ...] = (0.0,) * 3
@@ -91,7 +92,7 @@ class GyroFusion:
 
         :return: the bias, the samples behind it, the agreement and the frames fused
         """
-        agreement = float(np.mean(self._agreement)) if self._agreement else math.nan
+        agreement = self._agreed / len(self._agreement) if self._agreement else math.nan
         return FusionStatus(self._bias, self._samples, agreement, self._fused)
 
     def fuse(self, estimate: MotionEstimate, matches: Optional[Tuple[np.ndarray, np.ndarray]],
@@ -123,7 +124,10 @@ class GyroFusion:
         # leaves is parallax (near objects) or a bad track.
         residual, spread = sums.similarity(1, 2)
         agreed = spread <= _RIGID_RMS and agrees(estimate.motion, on_points, size)
+        if len(self._agreement) == _AGREEMENT_WINDOW:
+            self._agreed -= self._agreement[0]
         self._agreement.append(agreed)
+        self._agreed += agreed
         if not agreed:
             return None
         vector = (math.log(residual.scale), residual.theta, residual.tx, residual.ty)
