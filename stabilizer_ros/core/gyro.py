@@ -51,6 +51,8 @@ class Gyro:
         # floats (numpy's per-call cost is far above the arithmetic on a few 3-vectors).
         self._stamps: List[float] = []
         self._rates: List[Tuple[float, float, float]] = []
+        # The last K and mount's (key, K C, Cᵀ K⁻¹) for image_homography.
+        self._pixels: Optional[Tuple[tuple, np.ndarray, np.ndarray]] = None
 
     def mount(self, camera_from_imu: np.ndarray, time_offset: float) -> None:
         """
@@ -197,8 +199,12 @@ class Gyro:
         if span is None:
             return None
         # K Dᵀ K⁻¹ with D = C S Cᵀ: (K C) Sᵀ (Cᵀ K⁻¹), the outer two computed once.
-        before, after = _pixel_rotation(tuple(intrinsics.ravel().tolist()),
-                                        tuple(self.camera_from_imu.ravel().tolist()))
+        key = (intrinsics.dtype, intrinsics.tobytes(), self.camera_from_imu.tobytes())
+        if self._pixels is None or self._pixels[0] != key:
+            matrix = np.asarray(intrinsics, dtype=np.float64)
+            self._pixels = (key, matrix @ self.camera_from_imu,
+                            self.camera_from_imu.T @ np.linalg.inv(matrix))
+        _, before, after = self._pixels
         return before @ _integrated(*span, self.bias.tolist()).T @ after
 
 
@@ -226,6 +232,7 @@ def _integrated(stamps: List[float], rates: List[Tuple[float, ...]], edges: List
     """
     w, qx, qy, qz = 1.0, 0.0, 0.0, 0.0
     b0, b1, b2 = bias
+    sqrt, sin, cos = math.sqrt, math.sin, math.cos
     earlier, before, (r0, r1, r2) = edges[0], stamps[0], rates[0]
     for later, after, (n0, n1, n2) in zip(edges[1:], stamps[1:], rates[1:]):
         share = ((earlier + later) * 0.5 - before) / (after - before)
@@ -233,10 +240,10 @@ def _integrated(stamps: List[float], rates: List[Tuple[float, ...]], edges: List
         vx = (r0 + (n0 - r0) * share - b0) * length
         vy = (r1 + (n1 - r1) * share - b1) * length
         vz = (r2 + (n2 - r2) * share - b2) * length
-        angle = math.sqrt(vx * vx + vy * vy + vz * vz)
+        angle = sqrt(vx * vx + vy * vy + vz * vz)
         half = 0.5 * angle
-        sine = math.sin(half) / angle if angle > 1e-8 else 0.5
-        c, x, y, z = math.cos(half), vx * sine, vy * sine, vz * sine
+        sine = sin(half) / angle if angle > 1e-8 else 0.5
+        c, x, y, z = cos(half), vx * sine, vy * sine, vz * sine
         w, qx, qy, qz = (w * c - qx * x - qy * y - qz * z, w * x + qx * c + qy * z - qz * y,
                          w * y - qx * z + qy * c + qz * x, w * z + qx * y - qy * x + qz * c)
         earlier, before, r0, r1, r2 = later, after, n0, n1, n2
@@ -263,16 +270,6 @@ def _cached_inverse(values: Tuple[float, ...]) -> np.ndarray:
     inverse = np.linalg.inv(np.reshape(values, (3, 3)))
     inverse.flags.writeable = False
     return inverse
-
-
-@functools.lru_cache(maxsize=8)
-def _pixel_rotation(intrinsics: Tuple[float, ...],
-                    camera_from_imu: Tuple[float, ...]) -> Tuple[np.ndarray, np.ndarray]:
-    """Return ``K C`` and ``Cᵀ K⁻¹``, which turn an IMU-frame rotation into a homography."""
-    matrix, rotation = np.reshape(intrinsics, (3, 3)), np.reshape(camera_from_imu, (3, 3))
-    before, after = matrix @ rotation, rotation.T @ np.linalg.inv(matrix)
-    before.flags.writeable = after.flags.writeable = False
-    return before, after
 
 
 def rotation_motion(prev_from_cur: np.ndarray, intrinsics: np.ndarray,
