@@ -36,12 +36,19 @@ _TRANSLATION_HYPOTHESES = 200
 
 @dataclass(frozen=True)
 class MotionEstimate:
-    """One inter-frame measurement: ``motion`` is ``cur_from_prev`` at full resolution."""
+    """
+    One inter-frame measurement: ``motion`` is ``cur_from_prev`` at full resolution.
+
+    ``span`` is how many frame steps it spans: 1, or more when the frames before it failed
+    without features and it was measured from the last frame that had some (``motion`` is
+    then ``cur_from_that_frame``).
+    """
 
     motion: Motion
     inliers: int
     inlier_ratio: float
     status: str
+    span: int = 1
 
 
 FIRST_FRAME = MotionEstimate(IDENTITY, 0, 0.0, EstimateStatus.FIRST_FRAME)
@@ -130,6 +137,8 @@ class MotionEstimator(ABC):
         # The last fit's inlier pairs (previous, current), Nx2 full-resolution pixels; None
         # when it failed.
         self.matches: Optional[Tuple[np.ndarray, np.ndarray]] = None
+        # How many frames failed since the reference image: the next estimate spans one more.
+        self._skipped = 0
 
     def start(self, grey: np.ndarray, full_size: Tuple[int, int]) -> None:
         """
@@ -139,6 +148,7 @@ class MotionEstimator(ABC):
         :param full_size: ``(width, height)`` of the full-resolution frames
         """
         self._full_size = full_size
+        self._skipped = 0
         self._set_reference(grey)
 
     @abstractmethod
@@ -151,6 +161,11 @@ class MotionEstimator(ABC):
             (the gyro's), or None
         :return: the estimate, in full-resolution pixels
         """
+
+    def repeated(self) -> None:
+        """Note a frame not measured as it repeats the last: a failed frame's repeat fails too."""
+        if self._skipped:
+            self._skipped += 1
 
     @abstractmethod
     def _set_reference(self, grey: np.ndarray) -> None:
@@ -176,7 +191,12 @@ class MotionEstimator(ABC):
         count_in = int(inliers.sum())
         factors = np.array((full_width / small_width, full_height / small_height))
         self.matches = (prev_points[inliers] * factors, cur_points[inliers] * factors)
-        return MotionEstimate(motion, count_in, count_in / count, EstimateStatus.OK), inliers
+        return MotionEstimate(motion, count_in, count_in / count, EstimateStatus.OK,
+                              self._skipped + 1), inliers
+
+    def _moved_reference(self, moved: bool) -> None:
+        """Count the frames since the reference image: none when it moved to this one."""
+        self._skipped = 0 if moved else self._skipped + 1
 
 
 class KltEstimator(MotionEstimator):
@@ -212,10 +232,12 @@ class KltEstimator(MotionEstimator):
         result, inliers = self._result(prev_points, cur_points, grey)
         if result.status == EstimateStatus.OK:
             self._grey, self._points = grey, cur_points[inliers].reshape(-1, 1, 2)
+            self._moved_reference(True)
             return result
         detected = self._detect(grey)
         if len(detected) >= _MIN_SAMPLE['affine']:
             self._grey, self._points, self._detected = grey, detected, len(detected)
+        self._moved_reference(len(detected) >= _MIN_SAMPLE['affine'])
         return result
 
     def _set_reference(self, grey: np.ndarray) -> None:
@@ -303,8 +325,10 @@ class DescriptorEstimator(MotionEstimator):
         keypoints, descriptors = self._detector.detectAndCompute(grey, None)
         prev_points, cur_points = self._match(keypoints, descriptors)
         result, _ = self._result(prev_points, cur_points, grey)
-        if descriptors is not None and len(keypoints) >= _MIN_SAMPLE['affine']:
+        moved = descriptors is not None and len(keypoints) >= _MIN_SAMPLE['affine']
+        if moved:
             self._keypoints, self._descriptors = keypoints, descriptors
+        self._moved_reference(moved)
         return result
 
     def _set_reference(self, grey: np.ndarray) -> None:

@@ -23,6 +23,7 @@ class StepSource(StrEnum):
 
     MEASURED = 'measured'
     PREDICTED = 'predicted'
+    INTERPOLATED = 'interpolated'
     IDENTITY = 'identity'
     GYRO = 'gyro'
     FUSED = 'fused'
@@ -36,6 +37,9 @@ class StabilizedFrame:
     ``inter_frame`` is the measured ``cur_from_prev``, kept even when the frame is frozen;
     ``step`` is the ``cur_from_prev`` the path moved by, and ``step_source`` says where it came
     from: ``measured``, ``predicted`` (a frozen frame: the mean of the last kept steps),
+    ``interpolated`` (a frozen frame still held when a frame after it was kept: the steps of
+    a short gap run evenly from the kept step before it to the one after it, or share the
+    motion measured across it, :mod:`.gap`),
     ``gyro`` (vision failed or was rejected and the gyro's rotation stands in: the frame is
     kept, with freeze reason ``gyro``), ``fused`` (measured, and fused with the gyro's
     rotation: :mod:`.gyro_fusion`) or ``identity`` (a repeated frame, or the first).

@@ -40,7 +40,8 @@ class FreezeDecision:
 
     ``reason`` is ``none`` for a kept frame, an estimation status (``too_few_features``,
     ``fit_failed``) or a :class:`FreezeReason`. ``value`` and ``limit`` are NaN
-    when no limit was involved.
+    when no limit was involved; a limit's ``value`` is per frame step (an estimate spanning
+    failed frames is shared out evenly over them).
     """
 
     frozen: bool
@@ -114,7 +115,10 @@ class FreezeDetector:
         return self._check_limits(estimate)
 
     def _check_limits(self, estimate: MotionEstimate) -> FreezeDecision:
+        # The limits are for one frame step: a motion across failed frames is shared out.
         motion, config = estimate.motion, self.config
+        if estimate.span > 1:
+            motion = motion.scaled(1.0 / estimate.span)
         width, height = self._size
         checks: Tuple[Tuple[str, bool, float, float], ...] = (
             (FreezeReason.SCALE, abs(math.log(motion.scale)) > math.log(config.max_scale),

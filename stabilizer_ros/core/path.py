@@ -44,6 +44,37 @@ class StepWindow:
         self._b[slot] = self._b[slot + self._size] = complex(tx, ty)
         self._count += 1
 
+    def step(self, back: int) -> np.ndarray:
+        """
+        Return a held frame's step.
+
+        :param back: which frame, counted back from the newest (0)
+        :return: ``(log_scale, theta, tx, ty)``
+        :raises IndexError: when the window does not hold that frame
+        """
+        if not 0 <= back < len(self):
+            raise IndexError(f'step {back} back is not in a window of {len(self)}')
+        slot = (self._count - 1 - back) % self._size
+        log_a, b = self._log_a[slot], self._b[slot]
+        return np.array([log_a.real, log_a.imag, b.real, b.imag])
+
+    def revise(self, back: int, log_scale: float, theta: float, tx: float, ty: float) -> None:
+        """
+        Replace a held frame's step.
+
+        :param back: which frame, counted back from the newest (0)
+        :param log_scale: its new log scale
+        :param theta: its new roll, rad
+        :param tx: its new x translation, pixels
+        :param ty: its new y translation, pixels
+        :raises IndexError: when the window does not hold that frame
+        """
+        if not 0 <= back < len(self):
+            raise IndexError(f'step {back} back is not in a window of {len(self)}')
+        slot = (self._count - 1 - back) % self._size
+        self._log_a[slot] = self._log_a[slot + self._size] = complex(log_scale, theta)
+        self._b[slot] = self._b[slot + self._size] = complex(tx, ty)
+
     def paths(self, reference: int) -> np.ndarray:
         """
         Return every held frame's ``cur_from_reference``, oldest first.

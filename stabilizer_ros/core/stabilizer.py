@@ -16,6 +16,7 @@ from .estimation import (check_available, EstimateStatus, FIRST_FRAME, make_esti
                          MotionEstimate, REPEATED, to_estimation_grey)
 from .frame import SegmentBreak, StabilizedFrame, StepSource
 from .freeze import FreezeDecision, FreezeDetector, FreezeReason, mean_abs_difference
+from .gap import bridge_gap
 from .geometry import IDENTITY, image_center, Motion
 from .gyro import (agrees, camera_from_imu, focal_intrinsics, Gyro, homography_motion,
                    moved_with_camera)
@@ -70,6 +71,8 @@ class _Segment:
         self.corrections: Deque[Tuple[complex, complex]] = deque(maxlen=_PAST)
         self.repeating = False  # whether the last frame output repeated the one before
         self.kept_steps: Deque[np.ndarray] = deque(maxlen=PREDICTION_STEPS)
+        self.gap = 0  # how many frames in a row, up to the last, were predicted
+        self.emitted = IDENTITY  # the path of the last frame output
         self.pending: Deque[_Pending] = deque()
         self.reference = first_index
         self.path = IDENTITY
@@ -258,10 +261,12 @@ class Stabilizer:
             decision = FreezeDecision(False, FreezeReason.NONE)  # a fast turn, not a jump
         step, source, decision = _gyro_step(segment, decision, gyro) or \
             (*_path_step(segment, estimate, decision), decision)
-        if source == StepSource.MEASURED and predicted is not None and self._config.imu.fusion:
+        if source == StepSource.MEASURED and predicted is not None and self._config.imu.fusion \
+                and estimate.span == 1:
             step, source = self._fused_step(segment, estimate, predicted, stamp) or (step, source)
-        self._advance_path(segment, step)
-        if source in (StepSource.MEASURED, StepSource.FUSED):
+        step = self._advance_path(segment, step, source,
+                                  estimate.span if source == StepSource.MEASURED else 1)
+        if source in (StepSource.MEASURED, StepSource.FUSED) and estimate.span == 1:
             self._sync_gyro(segment, stamp, estimate.motion)
         segment.pending.append(_Pending(image, self._frames_in, stamp, estimate, decision,
                                         step, source, segment.reference, segment.path, tag))
@@ -305,12 +310,22 @@ class Stabilizer:
             self._segment = _Segment(self._config, image, self._frames_in)
         return outputs
 
-    def _advance_path(self, segment: _Segment, step: Motion) -> None:
+    def _advance_path(self, segment: _Segment, step: Motion, source: str, span: int) -> Motion:
+        """Step the path by a frame's step, a kept one first ending a gap (:mod:`.gap`)."""
+        kept = segment.kept_steps
+        if source in _KEPT:
+            step = bridge_gap(segment.pending, segment.steps,
+                              kept[-2] if len(kept) > 1 else None, step, span, segment.gap,
+                              segment.emitted)
+            kept[-1] = step.vector()
+            segment.path = segment.pending[-1].path if segment.pending else segment.path
+        segment.gap = segment.gap + 1 if source == StepSource.PREDICTED else 0
         segment.steps.append(math.log(step.scale), step.theta, step.tx, step.ty)
         if self._frames_in - segment.reference >= REFERENCE_SPAN:
             segment.reference, segment.path = self._frames_in, IDENTITY
         else:
             segment.path = segment.path.then(step)
+        return step
 
     def _fused_step(self, segment: _Segment, estimate: MotionEstimate, predicted: np.ndarray,
                     stamp: float) -> Optional[Tuple[Motion, str]]:
@@ -360,12 +375,15 @@ class Stabilizer:
                 not moved_with_camera(grey, segment.grey, predicted, segment.size):
             moved = tracked_moving(segment.estimator, grey, predicted, segment.size) \
                 if predicted is not None and self._config.imu.fusion else None
+            if moved is None:
+                segment.estimator.repeated()
             return moved or REPEATED, difference
         return segment.estimator.estimate(grey, predicted), difference
 
     def _emit(self, segment: _Segment) -> StabilizedFrame:
         start = time.perf_counter()
         frame = segment.pending.popleft()
+        segment.emitted = frame.path
         position = len(segment.steps) - 1 - len(segment.pending)
         paths = segment.steps.paths(position)
         if segment.smoother is None:
@@ -394,6 +412,8 @@ class Stabilizer:
             correction=correction, warp=warp, tag=frame.tag)
 
 
+# The sources of a step that tells how the camera moved: the end of a gap of predicted ones.
+_KEPT = (StepSource.MEASURED, StepSource.FUSED, StepSource.GYRO)
 # The jump limits a measurement that agrees with the gyro may pass: a fast turn.
 _LIMITS = (FreezeReason.SCALE, FreezeReason.ROTATION, FreezeReason.TX, FreezeReason.TY)
 

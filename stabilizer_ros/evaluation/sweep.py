@@ -11,10 +11,14 @@ curve stays within a stated tolerance of the all-samples result: the ITF within
 displacement at the frame corner (see :func:`limits` and :func:`knee`).
 
 The motion is measured once: the measured steps (and each freeze decision) do not depend on
-the window. Per N only the intention is filtered again and the frames warped again, with the
-core's own filter (:func:`~stabilizer_ros.core.stabilizer.paper_corrections`) and compensator,
-which gives exactly what a :class:`~stabilizer_ros.core.Stabilizer` with that window and the
-paper's filter outputs (a ``crop_aware`` configuration is swept with ``moving_average``).
+the window (but for a gap of two or three failed frames at N under 3: the stabilizer with that
+N interpolates only the frames of it that it still holds). Per N only the intention is
+filtered again and the frames warped again, with the core's own filter
+(:func:`~stabilizer_ros.core.stabilizer.paper_corrections`) and compensator, which gives
+exactly what a :class:`~stabilizer_ros.core.Stabilizer` with that window and the paper's filter
+outputs (a ``crop_aware`` configuration is swept with ``moving_average``), but for the frames
+it output while a failed frame's prediction stood, before the frame after that one came and
+the stabilizer stepped it anew from both neighbours (``interpolated``).
 """
 
 import argparse
@@ -45,7 +49,8 @@ def measure_steps(frames: Sequence[np.ndarray], stamps: Sequence[float],
     :param frames: the input images
     :param stamps: their times, seconds
     :param config: the stabilizer configuration (its window does not change the steps)
-    :return: one ``cur_from_prev`` per frame (frozen frames: predicted or the identity)
+    :return: one ``cur_from_prev`` per frame (frozen frames: interpolated, predicted or the
+        identity)
     :raises ValueError: when the stream breaks into segments (size change, stamp backwards)
     """
     stabilizer = Stabilizer(config)

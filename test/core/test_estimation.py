@@ -150,6 +150,7 @@ def test_featureless_frame_fails_and_next_is_measured_against_last_good(
     assert estimates[1].inliers == 0
     after = estimates[3]
     assert after.status == 'ok'
+    assert [estimate.span for estimate in estimates] == [1, 1, 1, 3]
     truth = shaky_vga.true_path[1].inverse().then(shaky_vga.true_path[4])
     wrong = shaky_vga.true_inter_frame[4]
     tolerance = 1.5 if method == 'orb' else 0.3

@@ -65,13 +65,22 @@ def test_injected_freeze_decisions_carry_value_and_limit(injected_run):
 
 
 def test_frozen_motion_does_not_enter_the_path(injected_run):
-    """A frozen frame steps the path by a prediction (or the identity), a kept one by its own."""
+    """
+    A frozen frame steps the path by a prediction (or the identity), a kept one by its own.
+
+    The prediction is from both neighbours (``interpolated``: the next frame was kept while it
+    was held), else the mean of the last five kept steps.
+    """
     sequence, outputs = injected_run
     assert outputs[0].path == Motion()
     kept_steps = []
-    for previous, frame in zip(outputs, outputs[1:]):
+    for previous, frame, after in zip(outputs, outputs[1:], outputs[2:] + [None]):
         if frame.freeze.reason == 'repeated_frame':
             assert (frame.step, frame.step_source) == (Motion(), 'identity')
+        elif frame.freeze.frozen and frame.step_source == 'interpolated':
+            assert not after.freeze.frozen and after.estimate.span == 1
+            between = (kept_steps[-1].vector() + after.step.vector()) / 2.0
+            assert frame.step.vector() == pytest.approx(between, abs=1e-12)
         elif frame.freeze.frozen:
             predicted = np.mean([step.vector() for step in kept_steps[-5:]], axis=0)
             assert frame.step_source == 'predicted'

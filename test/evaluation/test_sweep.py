@@ -14,18 +14,27 @@ from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
 
 @pytest.mark.parametrize('window', [11, 3])
 def test_refiltering_gives_exactly_the_stabilizer_output(window, run_stabilizer):
-    """Steps measured once, refiltered for N and rewarped, are the paper-mode stabilizer's."""
+    """
+    Steps measured once, refiltered for N and rewarped, are the paper-mode stabilizer's.
+
+    All but the frame output while the jump's prediction stood: the stabilizer steps the jump
+    anew from its neighbours (``interpolated``) when the frame after it comes, N frames later.
+    """
     sequence = ShakySequence(160, 120, 40, seed=6, bursts=[FreezeBurst(12, 3, Motion(tx=21.0))])
     frames = [sequence.frame(index) for index in range(len(sequence))]
     config = sweep.paper_config(StabilizerConfig(), window)
     expected = run_stabilizer(zip(frames, sequence.stamps), config)
     assert sum(frame.freeze.frozen for frame in expected) == 4
+    assert [frame.index for frame in expected if frame.step_source == 'interpolated'] == [15]
     steps = sweep.measure_steps(frames, sequence.stamps, StabilizerConfig())
     assert steps == [frame.step for frame in expected]
     corrections = sweep.window_corrections(steps, window, StabilizerConfig())
-    assert [frame.path.then(correction) for frame, correction in zip(expected, corrections)] \
-        == [frame.intention for frame in expected]
-    produced = sweep.stabilized_frames(frames, corrections, config)
+    intentions = [frame.path.then(correction) for frame, correction in zip(expected, corrections)]
+    produced = list(sweep.stabilized_frames(frames, corrections, config))
+    before = 15 - window
+    assert intentions[before] != expected[before].intention
+    del intentions[before], produced[before], expected[before]
+    assert intentions == [frame.intention for frame in expected]
     assert all(np.array_equal(image, frame.image) for image, frame in zip(produced, expected))
 
 
