@@ -83,7 +83,9 @@ class CropAwareIntention:
     intention expects the camera to come to rest and holds still longer. Every delay runs
     the same machinery; a longer delay sees more of the truth. Corrections that would leave
     the tube are pinned to its wall and the rest is solved again, so the intention bends
-    early instead of being clamped late.
+    early instead of being clamped late. A turn no crop hides (the window's path bending
+    several tubes from its line) would ride the wall, the output showing the shake; there
+    the intention follows the window's low-pass instead (:meth:`_turn`).
     """
 
     def __init__(self, config: IntentionConfig) -> None:
@@ -110,6 +112,9 @@ class CropAwareIntention:
         self._ahead = np.cumsum(_PREDICTION_DAMPING ** np.arange(1.0, self.horizon))[:, None]
         self._tube: Optional[Tube] = None
         self._tube_unit = [1.0] * 4
+        # The smoothing's offset from the turn's low-pass before the turn began.
+        self._offset = [0.0] * 4
+        self._shares = [0.0] * 4
 
     def intention(self, paths: np.ndarray, position: int, past: np.ndarray,
                   tube: Tube) -> np.ndarray:
@@ -139,7 +144,43 @@ class CropAwareIntention:
         # Only the frame's own translation is wanted; its zoom and roll set every room.
         tx, ty = (self._inside(free[row], targets[row], rooms[row - 2], *ends[row], whole=False)
                   for row in (2, 3))
-        return np.array((zoom[0], roll[0], tx[0], ty[0]))
+        return self._turn(paths, position, [zoom[0], roll[0], tx[0], ty[0]], unit, tube)
+
+    def _turn(self, paths: np.ndarray, position: int, still: List[float], unit: List[float],
+              tube: Tube) -> np.ndarray:
+        """
+        Follow a turn the crop cannot hide: the window's low-pass, where its path bends.
+
+        Where the window's path bends away from its line by more than :data:`_TURN_START`
+        tubes, the smoothing above rides the tube's wall (the output shows the shake) and
+        jumps across it as the turn ends; there the intention moves to a local quartic fit
+        of the window (:func:`_turn_fits`), fully at :data:`_TURN_START` + :data:`_TURN_SPAN`
+        tubes. It keeps the offset the smoothing had from that fit before the turn, so the
+        change makes no step.
+        """
+        first = max(0, position - self._before)
+        seen = paths[first:position + self._after + 1]
+        if len(seen) < 3:
+            return np.array(still)
+        quadratic, cubic, quartic, low_pass = \
+            (_turn_fits(first - position, len(seen)) @ seen).tolist()
+        bends = [(abs(two) + abs(three) + abs(four)) / width - _TURN_START
+                 for two, three, four, width in zip(quadratic, cubic, quartic, unit)]
+        offsets, shares = self._offset, self._shares
+        if max(bends) <= 0.0 and not any(shares):
+            self._offset = [value - fit for value, fit in zip(still, low_pass)]
+            return np.array(still)
+        # A turn's middle is nearly straight: the share lets go only gradually.
+        self._shares = shares = [max(min(bend / _TURN_SPAN, 1.0), share - _TURN_RELEASE, 0.0)
+                                 for bend, share in zip(bends, shares)]
+        self._offset = [offset if share > 0.0 else value - fit
+                        for offset, share, value, fit in zip(offsets, shares, still, low_pass)]
+        zoom, roll, tx, ty = (value + share * (fit + offset - value) for value, share, fit, offset
+                              in zip(still, shares, low_pass, offsets))
+        zoom, roll = (min(max(value, -width), width) for value, width in zip((zoom, roll), unit))
+        room_x, room_y = tube.translation(zoom, roll)
+        return np.array((zoom, roll, min(max(tx, -room_x), room_x),
+                         min(max(ty, -room_y), room_y)))
 
     def _pan(self, paths: np.ndarray, position: int, slope: List[float]) -> List[float]:
         """
@@ -239,6 +280,12 @@ _FOLLOW = 4e-6
 _END_BAND = 0.1
 _PAN_NARROWING = 1.0
 _NARROWEST_TUBE = 1e-9
+# A path bending this many tubes from the window's line starts to follow the turn's low-pass,
+# fully at _TURN_START + _TURN_SPAN.
+_TURN_START = 4.0
+_TURN_SPAN = 1.0
+# How much of the share of the turn's low-pass a frame may let go of.
+_TURN_RELEASE = 0.1
 # Each round pins the frames at least this share as far outside as the furthest one.
 _PIN_SHARE = 0.5
 # The measured velocity's share that goes on into each further predicted frame.
@@ -262,6 +309,30 @@ def _line_end_weights(count: int) -> np.ndarray:
     centred = offsets - offsets.mean()
     slope = centred / (centred @ centred)
     return np.vstack((np.full(count, 1.0 / count) + slope * centred[-1], slope))
+
+
+@functools.lru_cache(maxsize=256)
+def _turn_fits(start: int, count: int) -> np.ndarray:
+    """
+    Return the 4xN map from a window's rows to its bend and its low-pass.
+
+    The rows lie at offsets ``start, start + 1, ...`` from the frame filtered. The first three
+    rows of the map give the window's quadratic, cubic and quartic parts (orthogonal to its
+    line and to each other), each as its largest value over the window, so their magnitudes
+    add up to a bound on how far the window's path bends from its line. The last gives a
+    local quartic's value at offset 0 (fewer terms for fewer rows), weighted by the tricube
+    kernel over the farther end of the window: it follows a turn's acceleration where a
+    line or a parabola cuts its corner.
+    """
+    offsets = np.arange(start, start + count, dtype=np.float64)
+    terms = np.vander(offsets, min(5, count), increasing=True)
+    basis = np.linalg.qr(terms)[0][:, 2:]
+    parts = (basis * np.abs(basis).max(axis=0)).T
+    reach = max(-start, start + count - 1) + 1.0
+    kernel = (1.0 - np.abs(offsets / reach) ** 3) ** 3
+    weighted = terms * kernel[:, None]
+    quartic = np.linalg.solve(terms.T @ weighted, weighted.T)[0]
+    return np.vstack((parts, np.zeros((3 - len(parts), count)), quartic))
 
 
 def _line_end(paths: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:

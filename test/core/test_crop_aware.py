@@ -59,3 +59,28 @@ def test_a_shake_the_tube_can_hide_is_held_still():
     assert np.all(np.abs(corrections) <= 16.0 + 1e-9)
     assert np.sqrt(np.mean(output_steps ** 2)) < 0.1 * np.sqrt(np.mean(input_steps ** 2))
     assert np.max(output_steps - input_steps) < 0.6
+
+
+def test_a_fast_turn_is_followed_not_ridden_along_the_wall():
+    """
+    A turn of 900 px in 30 frames, shaken, is followed: its output steadier than the input.
+
+    No crop hides such a turn: the smoothing alone rode the tube's wall through it, the
+    output showing the shake, and jumped across as it slowed (J 1.67 over the turn, steps up
+    to 9.5 px off the turn's). Following the window's low-pass where the path bends by
+    several tubes brings J to about 0.6 and the worst step to 4.7 px.
+    """
+    count, start, frames = 150, 60, 30
+    progress = np.clip((np.arange(count) - start) / frames, 0.0, 1.0)
+    turn = 30.0 * frames * (progress - np.sin(2 * np.pi * progress) / (2 * np.pi))
+    time = np.arange(count, dtype=np.float64)
+    paths = np.zeros((count, 4))
+    paths[:, 2] = turn + 3.0 * np.sin(2 * np.pi * time / 7.0) + \
+        1.5 * np.sin(2 * np.pi * time / 4.3 + 1.0)
+    intentions = stream_intentions(paths, IntentionConfig(), TUBE)
+    around = slice(start - 5, start + frames + 5)
+    errors = np.diff(intentions[around, 2]) - np.diff(turn[around])
+    shake_steps = np.diff(paths[around, 2]) - np.diff(turn[around])
+    assert np.sqrt(np.mean(errors ** 2)) < 0.8 * np.sqrt(np.mean(shake_steps ** 2))
+    assert np.max(np.abs(errors)) < 6.0
+    assert np.all(np.abs(intentions[:, 2] - paths[:, 2]) <= 29.0 + 1e-9)

@@ -62,7 +62,7 @@ class ReferenceIntention(CropAwareIntention):
                            in zip(zoom, targets[0], roll, targets[1]))))
         tx, ty = (self._inside(free[row], targets[row], rooms[row - 2], *ends[row])
                   for row in (2, 3))
-        return np.array((zoom[0], roll[0], tx[0], ty[0]))
+        return self._turn(paths, position, [zoom[0], roll[0], tx[0], ty[0]], unit, tube)
 
     def _inside(self, free, target, room, trend, band):
         low = [value - width for value, width in zip(target, room)]

@@ -84,11 +84,24 @@ def test_fast_yaw_steps_are_within_a_pixel(flight, fused):
     assert max(errors) < 1.0, max(errors)
 
 
-@pytest.mark.xfail(strict=True, reason='the crop-aware intention rides the crop wall through a '
-                   '8 rad/s turn: J about 1.8 even with the true steps (see gyro_fusion report)')
+def test_fast_yaw_output_is_steadier_than_its_input(flight, fused):
+    """The fast yaw is followed, not ridden along the crop's wall: J about 0.5, was 1.7."""
+    assert attenuation(flight, fused[0], stretch_frames(flight, 'fast_yaw')) < 0.6
+
+
+@pytest.mark.xfail(strict=True, reason='no smoothing of the path separates an 8 rad/s turn '
+                   'from this shake: J about 0.5 (the ideal brick-wall low-pass of the whole '
+                   'flight gives 0.31; see docs/results.md)')
 def test_fast_yaw_is_stabilized_with_the_gyro(flight, fused):
     """The fast yaw's jitter attenuation is at most 0.1 with the gyro."""
     assert attenuation(flight, fused[0], stretch_frames(flight, 'fast_yaw')) <= 0.1
+
+
+@pytest.mark.xfail(strict=True, reason='J about 0.23: the frames around the fast yaw, and the '
+                   'last frames, which the intention expects to come to rest')
+def test_textured_stretch_is_stabilized_with_the_gyro(flight, fused):
+    """The textured frames' jitter attenuation is at most 0.1 with the gyro."""
+    assert attenuation(flight, fused[0], stretch_frames(flight, '')) <= 0.1
 
 
 def test_fusion_off_keeps_the_visual_steps(flight, fused):
