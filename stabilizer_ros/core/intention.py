@@ -283,7 +283,7 @@ _NARROWEST_TUBE = 1e-9
 # A path bending this many tubes from the window's line starts to follow the turn's low-pass,
 # fully at _TURN_START + _TURN_SPAN.
 _TURN_START = 4.0
-_TURN_SPAN = 1.0
+_TURN_SPAN = 0.25
 # How much of the share of the turn's low-pass a frame may let go of.
 _TURN_RELEASE = 0.1
 # Each round pins the frames at least this share as far outside as the furthest one.

@@ -97,7 +97,7 @@ def test_fast_yaw_is_stabilized_with_the_gyro(flight, fused):
     assert attenuation(flight, fused[0], stretch_frames(flight, 'fast_yaw')) <= 0.1
 
 
-@pytest.mark.xfail(strict=True, reason='J about 0.23: the frames around the fast yaw, and the '
+@pytest.mark.xfail(strict=True, reason='J about 0.18: the frames around the fast yaw, and the '
                    'last frames, which the intention expects to come to rest')
 def test_textured_stretch_is_stabilized_with_the_gyro(flight, fused):
     """The textured frames' jitter attenuation is at most 0.1 with the gyro."""
