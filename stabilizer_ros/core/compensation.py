@@ -104,7 +104,7 @@ class Compensator:
             return (max(0.0, stretch * (seen_width * cos - seen_height * sin) - crop_x),
                     max(0.0, stretch * (seen_height * cos - seen_width * sin) - crop_y))
 
-        return Tube(scale_bound, theta_bound, translation)
+        return Tube(scale_bound, theta_bound, translation, zoom)
 
     def _matrix(self, correction: Motion) -> np.ndarray:
         """Return the 2x3 ``output_from_input`` of zoom after correction, about the centre."""

@@ -2,6 +2,7 @@
 
 from dataclasses import dataclass
 import functools
+import math
 from operator import sub
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
@@ -58,11 +59,13 @@ class Tube:
 
     ``log_scale`` and ``theta`` bound the correction's zoom and roll; ``translation`` gives
     the bound on ``|tx|`` and ``|ty|`` once the zoom and roll of the correction are known.
+    ``zoom`` is the output's fixed magnification: an output step is that many input steps.
     """
 
     log_scale: float
     theta: float
     translation: Callable[[float, float], Tuple[float, float]]
+    zoom: float = 1.0
 
 
 class CropAwareIntention:
@@ -86,7 +89,9 @@ class CropAwareIntention:
     the tube are pinned to its wall and the rest is solved again, so the intention bends
     early instead of being clamped late. A turn no crop hides (the window's path bending
     several tubes from its line) would ride the wall, the output showing the shake; there
-    the intention follows the window's low-pass instead (:meth:`_turn`).
+    the intention follows the window's low-pass instead (:meth:`_turn`). The output is never
+    shown stepping further than the camera did (:meth:`_no_faster`): a plan that leads a pan
+    or carries it on after the camera slows showed jolts.
     """
 
     def __init__(self, config: IntentionConfig) -> None:
@@ -144,7 +149,30 @@ class CropAwareIntention:
         # Only the frame's own translation is wanted; its zoom and roll set every room.
         tx, ty = (self._inside(free[row], targets[row], rooms[row - 2], *ends[row], whole=False)
                   for row in (2, 3))
-        return self._turn(paths, position, [zoom[0], roll[0], tx[0], ty[0]], unit, tube)
+        shift = self._no_faster(paths, position, past, (tx[0], ty[0]), tube.zoom)
+        shift = [min(max(value, -room[0]), room[0]) for value, room in zip(shift, rooms)]
+        return self._turn(paths, position, [zoom[0], roll[0], *shift], unit, tube)
+
+    @staticmethod
+    def _no_faster(paths: np.ndarray, position: int, past: np.ndarray,
+                   shift: Tuple[float, float], zoom: float) -> List[float]:
+        """
+        Keep the output's translation step within the input's: a jolt is an output faster.
+
+        The output shows the intention's step magnified by the fixed ``zoom``; where that is
+        more than :data:`_STEP_SLACK` beyond the measured step of the path, the step is
+        shortened along its direction (the tube may still take it further).
+        """
+        if position == 0:
+            return list(shift)
+        before, path = past[-1, 2:].tolist(), paths[position - 1, 2:].tolist()
+        step_x, step_y = shift[0] - before[0], shift[1] - before[1]
+        length = zoom * math.hypot(step_x, step_y)
+        allowed = math.hypot(*path) + _STEP_SLACK
+        if length <= allowed:
+            return list(shift)
+        share = allowed / length
+        return [before[0] + share * step_x, before[1] + share * step_y]
 
     def _turn(self, paths: np.ndarray, position: int, still: List[float], unit: List[float],
               tube: Tube) -> np.ndarray:
@@ -280,6 +308,8 @@ _ACCELERATION = 1.0
 _FOLLOW = 4e-6
 _END_BAND = 0.1
 _PAN_NARROWING = 1.0
+# How far, in output pixels, the output's translation step may exceed the input's.
+_STEP_SLACK = 0.5
 _NARROWEST_TUBE = 1e-9
 # A path bending this many tubes from the window's line starts to follow the turn's low-pass,
 # fully at _TURN_START + _TURN_SPAN.

@@ -1,8 +1,11 @@
 """The crop-aware intention on generated paths: a shake the crop can hide is held still."""
 
 import numpy as np
+import pytest
 
 from stabilizer_ros.core import IntentionConfig
+from stabilizer_ros.core.compensation import Compensator
+from stabilizer_ros.core.config import CompensationConfig
 from stabilizer_ros.core.intention import CropAwareIntention, Tube
 
 # The tube of a 640x360 frame at the default zoom 1.1 with crop_zoom, about.
@@ -84,3 +87,34 @@ def test_a_fast_turn_is_followed_not_ridden_along_the_wall():
     assert np.sqrt(np.mean(errors ** 2)) < 0.8 * np.sqrt(np.mean(shake_steps ** 2))
     assert np.max(np.abs(errors)) < 6.0
     assert np.all(np.abs(intentions[:, 2] - paths[:, 2]) <= 29.0 + 1e-9)
+
+
+# The camera's steps over fire2's pan (the failed frames' steps interpolated), px a frame.
+PAN_STEPS = ((24.9, 5.0), (14.6, -2.1), (12.0, -7.8), (28.2, -2.2), (44.3, 3.5), (55.2, -0.9),
+             (52.7, -3.2), (52.1, 4.2), (63.1, -1.0), (68.0, -1.1), (41.7, 6.7), (30.3, -5.9),
+             (19.0, -18.5), (21.5, -5.3), (24.0, 7.9), (-2.4, -4.5), (-14.0, -14.6),
+             (10.7, 1.2), (16.5, 10.9), (1.9, -5.7), (-1.6, -2.7), (9.9, 8.1), (2.7, 7.3))
+
+
+@pytest.mark.parametrize('after', [0, 3, 11])
+def test_a_fast_pan_is_never_shown_faster_than_it_moved(after):
+    """
+    The output of a fast pan that starts and ends slowly steps no further than the input.
+
+    The output shows the intention's step magnified by the fixed zoom. The smoothing started
+    fire2's pan early (its plan leads the pan into the tube, then lags) and carried it on
+    after the camera slowed, so the output stepped up to 20 px further than the camera did
+    (jolts). Each step is now held to the camera's; only at the tube's wall, where the
+    output must follow the camera, does it show the camera's step magnified by the zoom.
+    """
+    compensation = CompensationConfig()
+    tube = Compensator(compensation, 1280, 720).tube
+    steps = np.zeros((len(PAN_STEPS) + 30, 4))
+    steps[1:len(PAN_STEPS) + 1, 2:] = PAN_STEPS
+    paths = np.cumsum(steps, axis=0)
+    config = IntentionConfig(window_after=after)
+    intentions = stream_intentions(paths, config, tube)
+    output_steps = compensation.zoom * np.hypot(*np.diff(intentions[:, 2:], axis=0).T)
+    input_steps = np.hypot(*np.diff(paths[:, 2:], axis=0).T)
+    allowed = np.maximum(input_steps + 1.0, compensation.zoom * input_steps)
+    assert np.all(output_steps <= allowed + 1e-9)

@@ -62,7 +62,16 @@ class ReferenceIntention(CropAwareIntention):
                            in zip(zoom, targets[0], roll, targets[1]))))
         tx, ty = (self._inside(free[row], targets[row], rooms[row - 2], *ends[row])
                   for row in (2, 3))
-        return self._turn(paths, position, [zoom[0], roll[0], tx[0], ty[0]], unit, tube)
+        shift = [tx[0], ty[0]]
+        if position:
+            steps = [value - before for value, before in zip(shift, past[-1, 2:].tolist())]
+            length = tube.zoom * math.hypot(*steps)
+            allowed = math.hypot(*paths[position - 1, 2:].tolist()) + 0.5
+            if length > allowed:
+                shift = [before + allowed / length * step
+                         for before, step in zip(past[-1, 2:].tolist(), steps)]
+        shift = [min(max(value, -room[0]), room[0]) for value, room in zip(shift, rooms)]
+        return self._turn(paths, position, [zoom[0], roll[0], *shift], unit, tube)
 
     def _inside(self, free, target, room, trend, band):
         low = [value - width for value, width in zip(target, room)]
