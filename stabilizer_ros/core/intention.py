@@ -309,7 +309,7 @@ _FOLLOW = 4e-6
 _END_BAND = 0.1
 _PAN_NARROWING = 1.0
 # How far, in output pixels, the output's translation step may exceed the input's.
-_STEP_SLACK = 0.5
+_STEP_SLACK = 0.25
 _NARROWEST_TUBE = 1e-9
 # A path bending this many tubes from the window's line starts to follow the turn's low-pass,
 # fully at _TURN_START + _TURN_SPAN.

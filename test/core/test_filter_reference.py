@@ -66,7 +66,7 @@ class ReferenceIntention(CropAwareIntention):
         if position:
             steps = [value - before for value, before in zip(shift, past[-1, 2:].tolist())]
             length = tube.zoom * math.hypot(*steps)
-            allowed = math.hypot(*paths[position - 1, 2:].tolist()) + 0.5
+            allowed = math.hypot(*paths[position - 1, 2:].tolist()) + 0.25
             if length > allowed:
                 shift = [before + allowed / length * step
                          for before, step in zip(past[-1, 2:].tolist(), steps)]
