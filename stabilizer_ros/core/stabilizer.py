@@ -1,6 +1,5 @@
 """The streaming stabilizer: one output frame per input frame, ``window_after`` frames late."""
 
-import cmath
 from collections import Counter, deque
 from dataclasses import dataclass, replace
 import math
@@ -67,8 +66,9 @@ class _Segment:
         self.smoother = CropAwareIntention(intention) \
             if intention.filter == 'crop_aware' else None
         self.steps = StepWindow(window_size(intention))
-        # The last corrections output, as ``(log_scale + i theta, tx + i ty)``.
-        self.corrections: Deque[Tuple[complex, complex]] = deque(maxlen=_PAST)
+        # The last corrections output: ``(log_scale, theta, tx, ty)``, then ``scale e^(i theta)``
+        # as its real and imaginary parts.
+        self.corrections: Deque[Tuple[float, ...]] = deque(maxlen=_PAST)
         self.repeating = False  # whether the last frame output repeated the one before
         self.kept_steps: Deque[np.ndarray] = deque(maxlen=PREDICTION_STEPS)
         self.gap = 0  # how many frames in a row, up to the last, were predicted
@@ -389,16 +389,17 @@ class Stabilizer:
         if segment.smoother is None:
             intended = intention_at(paths, position, self._config.intention)
         elif _holds(segment, frame):
-            log_a, b = segment.corrections[-1]
-            intended = (log_a.real, log_a.imag, b.real, b.imag)
+            intended = segment.corrections[-1][:4]
         else:
             intended = segment.smoother.intention(
                 paths, position, _past(segment, paths, position), segment.compensator.tube)
         # The frame's own path is the identity, so its intention is the wanted correction.
         wanted = Motion.from_vector(intended)
         correction, warp = segment.compensator.warp_for(wanted)
-        segment.corrections.append((complex(math.log(correction.scale), correction.theta),
-                                    complex(correction.tx, correction.ty)))
+        log_scale, theta = math.log(correction.scale), correction.theta
+        scale = math.exp(log_scale)
+        segment.corrections.append((log_scale, theta, correction.tx, correction.ty,
+                                    scale * math.cos(theta), scale * math.sin(theta)))
         segment.repeating = frame.freeze.reason == FreezeReason.REPEATED
         filtered = time.perf_counter()
         image = segment.compensator.apply(frame.image, warp)
@@ -467,19 +468,14 @@ def _past(segment: _Segment, paths: np.ndarray, position: int) -> np.ndarray:
     :mod:`.path`. Where fewer frames were output, the earliest known one stands for those
     before it (at the start of a stream: the frame itself, unmoved).
     """
-    past = []
     corrections = segment.corrections
     known = min(_PAST, position)
-    for back, (log_scale, theta, tx, ty) in zip(range(known, 0, -1),
-                                                paths[position - known:position].tolist()):
-        if back <= len(corrections):
-            log_a, b = corrections[-back]
-            log_path = complex(log_scale, theta) + log_a
-            offset = cmath.exp(log_a) * complex(tx, ty) + b
-            log_scale, theta, tx, ty = log_path.real, log_path.imag, offset.real, offset.imag
-        past.append((log_scale, theta, tx, ty))
-    if not past:
-        past.append((0.0, 0.0, 0.0, 0.0))
+    past = paths[position - known:position].tolist() or [[0.0, 0.0, 0.0, 0.0]]
+    for back in range(1, min(known, len(corrections)) + 1):
+        log_scale, theta, tx, ty = past[-back]
+        log_a, theta_a, tx_a, ty_a, real_a, imag_a = corrections[-back]
+        past[-back] = [log_scale + log_a, theta + theta_a, real_a * tx - imag_a * ty + tx_a,
+                       real_a * ty + imag_a * tx + ty_a]
     return np.array([past[0]] * (_PAST - len(past)) + past)
 
 
