@@ -24,6 +24,9 @@ WIDTH, HEIGHT = 320, 240
 BURSTS, FRAMES, FPS = 20, 15, 60.0  # FPS: the fault harness's camera rate
 FLUSH_TIMEOUT = 0.3
 WINDOW_AFTER = 12  # the window the second test changes to: a flush while streaming
+# Room for every frame a test sends: on a loaded machine the node in this process may process
+# slower than the camera's 60 fps, and an input frame dropped for that is not a flush's loss.
+QUEUE_SIZE = 8 * FRAMES
 
 
 @pytest.fixture
@@ -65,7 +68,8 @@ def connected(harness: RosHarness, flush_timeout: float) -> Tuple[StabilizerNode
     """Start a node, and return it with a camera publisher, both matched."""
     node = harness.add_node(StabilizerNode(
         context=harness.context, namespace=harness.namespace,
-        parameter_overrides=[Parameter('flush_timeout', value=flush_timeout)]))
+        parameter_overrides=[Parameter('flush_timeout', value=flush_timeout),
+                             Parameter('queue_size', value=QUEUE_SIZE)]))
     publisher = harness.publisher(Image, 'image_raw')
     assert wait_until(lambda: publisher.get_subscription_count() > 0
                       and node.count_subscribers('stabilized/image_raw') > 0)
@@ -82,6 +86,7 @@ def test_a_depth_10_subscriber_gets_every_flushed_frame(harness):
         play(publisher, frames[burst * FRAMES:(burst + 1) * FRAMES])
         # The silence: the node flushes after FLUSH_TIMEOUT; go on once all is out (or lost).
         wait_until(lambda: len(received) >= (burst + 1) * FRAMES, timeout=2.0)
+    wait_until(lambda: len(received) >= len(frames))
     assert_all_in_order(received, [stamp for _, stamp in frames])
 
 
