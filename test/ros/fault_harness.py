@@ -37,6 +37,12 @@ NOMINAL_FPS = 60.0
 DRAIN_SECONDS = 60.0
 BURST_FACTOR = 10.0
 FLUSH_TIMEOUT = 0.5
+# Good frames the camera lets be in flight (sent, not yet out) before a steady frame waits. The
+# node holds 11 (window_after) and queues 60 (queue_size): with at most this many out before a
+# burst of 30, a node slower than the camera on a loaded machine still drops none. A node that
+# keeps up never makes the camera wait.
+IN_FLIGHT = 60 + 11 - 30 - 2
+ROOM_SECONDS = 2.0  # the longest a frame waits for room (frames lost to a node restart never come)
 STALL_SECONDS = 4 * FLUSH_TIMEOUT
 DRIVER_AWAY_SECONDS = 2 * FLUSH_TIMEOUT
 FROZEN = '<frozen>'  # a truth: frozen, whatever the reason
@@ -376,6 +382,8 @@ class Camera:
         self.on_node_restart: Optional[Callable[[Timeline], None]] = None
         self.restart_started = 0.0  # when the last restart's new node was started
         self._next = time.monotonic()
+        self._good_sent = 0
+        self._never_out = 0  # good frames given up on (sent while no node ran)
 
     def _create(self) -> Any:
         publisher = self._ros.publisher(self._type, self._topic, reliable=True, depth=300)
@@ -397,9 +405,10 @@ class Camera:
         timeline: Timeline = []
         self.restart_exit_codes = []
         self._next = time.monotonic()
+        self._good_sent = self._never_out = 0
         for entry in built:
             if isinstance(entry, Sent):
-                self._publish(entry)
+                self._publish(entry, frame_id)
                 timeline.append(entry)
                 continue
             if isinstance(entry, Stall):
@@ -420,8 +429,14 @@ class Camera:
             self._next = time.monotonic()
         return timeline
 
-    def _publish(self, entry: Sent) -> None:
-        burst = isinstance(entry.item, Good) and entry.item.burst
+    def _publish(self, entry: Sent, frame_id: Optional[str]) -> None:
+        """Publish at the nominal pace; with ``frame_id``, a steady frame waits for room."""
+        good = isinstance(entry.item, Good)
+        burst = good and entry.item.burst
+        if frame_id is not None and good:
+            if not burst:
+                self._wait_room(frame_id)
+            self._good_sent += 1
         self._next += 1.0 / (NOMINAL_FPS * (BURST_FACTOR if burst else 1.0))
         now = time.monotonic()
         if self._next < now - 0.1:
@@ -429,6 +444,17 @@ class Camera:
         time.sleep(max(0.0, self._next - now))
         self.publisher.publish(entry.msg)
         entry.time = time.monotonic()
+
+    def _wait_room(self, frame_id: str) -> None:
+        """Hold a steady frame while more than IN_FLIGHT good frames have not come out."""
+        def in_flight() -> int:
+            return self._good_sent - self._never_out - self._outputs.count(frame_id)[0]
+
+        if in_flight() <= IN_FLIGHT:
+            return
+        if not wait_until(lambda: in_flight() <= IN_FLIGHT, ROOM_SECONDS):
+            self._never_out += in_flight() - IN_FLIGHT
+        self._next = time.monotonic()  # go on at the nominal pace, not in a burst
 
     def _wait_drained(self, frame_id: str, timeline: Timeline,
                       what: str) -> None:
@@ -466,7 +492,9 @@ class Camera:
             restarted += phase == 'restarted'
             item = restart.filler(index)
             entry = Sent(item, build_message(item, frame_id), phase)
-            self._publish(entry)
+            self._publish(entry, None)  # at the camera's pace: the node is going away
+            # Only the new node's frames surely come out.
+            self._good_sent += phase == 'restarted' and isinstance(item, Good)
             sent.append(entry)
         thread.join(timeout=30.0)
         assert restarted == restart.tail, 'the new node never subscribed'

@@ -3,9 +3,11 @@ Fault injection: the stabilizer_node process through a bad camera link, over rea
 
 The test process is the camera: it plays generated 320x240 frames into ``image_raw`` (reliable,
 deep history) at a nominal 60 frames/s and injects one kind of fault per case, then all of them
-mixed in one run (twice, the second ending with a node restart). One node process serves the
-module (``flush_timeout`` 0.5 s); a case is over when all its frames have come out. Each case
-checks that
+mixed in one run (twice, the second ending with a node restart). It never lets the node fall
+further behind than its queue holds: a steady frame waits while too many are in flight (on a
+loaded machine), and bursts go at 10x the rate whatever. One node process serves the module
+(``flush_timeout`` 0.5 s); a case is over when all its frames have come out. Each case checks
+that
 
 - every good frame comes out exactly once, in the order sent, with its stamp, frame_id,
   encoding and size, and pixel for pixel what the core makes of the same input;
