@@ -142,8 +142,11 @@ def test_decompression_bombs_leave_memory_bounded(harness, bomb, limit):
             publisher.publish(compressed_message(good[index], index / 30))
             if index % 4 == 0:
                 publisher.publish(compressed_message(bomb, index / 30 + 0.01))
-        total = 40 if limit is None else 45
-        assert wait_until(lambda: len(images) >= total - 11, timeout=60.0), len(images)
+        # Decoded, each bomb is a segment of its own: then only frames 37-39 stay held.
+        total, held = (40, 11) if limit is None else (45, 3)
+        # All the rest out before the SIGINT: a loaded host takes seconds per decoded bomb
+        # (147 MB), longer than the node waits at shutdown for the last frames' acknowledgements.
+        assert wait_until(lambda: len(images) >= total - held, timeout=60.0), len(images)
         growth = peak_rss_mib(process.pid) - before
         refused = '5' if limit is None else ''
         assert wait_until(lambda: diagnostics and status_value(
