@@ -27,6 +27,8 @@ OPTICAL_FROM_FLU = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]
 # Samples kept: 8 s at 1 kHz, far more than any frame interval needs.
 _KEPT = 8192
 _GRID = 5  # points per side of the grid the similarity is fitted on
+# A 3x3 matrix as rows of floats: numpy's per-call cost is far above the arithmetic on it.
+_Rows = Tuple[Tuple[float, float, float], ...]
 
 
 class Gyro:
@@ -43,16 +45,26 @@ class Gyro:
         """
         self.camera_from_imu = OPTICAL_FROM_FLU
         self.time_offset = 0.0
-        # The rate bias (IMU frame, rad/s) taken off every sample integrated.
-        self.bias = np.zeros(3)
+        self._bias = (0.0, 0.0, 0.0)
         self.mount(camera_from_imu, time_offset)
         # The samples in plain lists, oldest first, the oldest half dropped when full: a query
         # is a binary search and a slice, and a frame's dozen samples are integrated in
         # floats (numpy's per-call cost is far above the arithmetic on a few 3-vectors).
         self._stamps: List[float] = []
         self._rates: List[Tuple[float, float, float]] = []
-        # The last K and mount's (key, K C, Cᵀ K⁻¹) for image_homography.
-        self._pixels: Optional[Tuple[tuple, np.ndarray, np.ndarray]] = None
+        # The last K and mount's (key, K C, Cᵀ K⁻¹) for image_homography, the matrices as
+        # rows of floats.
+        self._pixels: Optional[Tuple[tuple, _Rows, _Rows]] = None
+
+    @property
+    def bias(self) -> Tuple[float, float, float]:
+        """Return the rate bias taken off every sample integrated (IMU frame, rad/s)."""
+        return self._bias
+
+    @bias.setter
+    def bias(self, bias: Sequence[float]) -> None:
+        """Set the rate bias from any 3-vector (a tuple, a list, an array)."""
+        self._bias = _floats(bias)
 
     def mount(self, camera_from_imu: np.ndarray, time_offset: float) -> None:
         """
@@ -163,26 +175,26 @@ class Gyro:
         span = self._span(start, end, max_gap)
         if span is None:
             return None
-        total = _integrated(*span, self.bias.tolist())
+        total = np.array(_transposed(*_integrated(*span, self._bias))).T
         return self.camera_from_imu @ total @ self.camera_from_imu.T
 
     def _span(self, start: float, end: float, max_gap: float) -> Optional[tuple]:
         """
-        Return the samples around an interval and its integration edges, if covered.
+        Return the samples around an interval and its ends in IMU time, if covered.
 
-        The edges are the interval's ends and the samples strictly inside it: the samples
-        returned are one before each edge interval and one after.
+        The interval is integrated between its ends and the samples strictly inside it: the
+        samples returned are one before each of those edges and one after the last.
         """
         start, end = start + self.time_offset, end + self.time_offset
         stamps, rates = self._around(start, end)
         if len(stamps) < 2 or stamps[0] > start or stamps[-1] < end:
             return None
-        edges = [start, *stamps[1:-1], end]
         # No gap between the edges is longer than the interval.
-        if end - start > max_gap and \
-                max(later - earlier for earlier, later in zip(edges, edges[1:])) > max_gap:
-            return None
-        return stamps, rates, edges
+        if end - start > max_gap:
+            edges = [start, *stamps[1:-1], end]
+            if max(later - earlier for earlier, later in zip(edges, edges[1:])) > max_gap:
+                return None
+        return stamps, rates, start, end
 
     def image_homography(self, start: float, end: float, intrinsics: np.ndarray,
                          max_gap: float) -> Optional[np.ndarray]:
@@ -202,10 +214,11 @@ class Gyro:
         key = (intrinsics.dtype, intrinsics.tobytes(), self.camera_from_imu.tobytes())
         if self._pixels is None or self._pixels[0] != key:
             matrix = np.asarray(intrinsics, dtype=np.float64)
-            self._pixels = (key, matrix @ self.camera_from_imu,
-                            self.camera_from_imu.T @ np.linalg.inv(matrix))
+            self._pixels = (key, _rows(matrix @ self.camera_from_imu),
+                            _rows(self.camera_from_imu.T @ np.linalg.inv(matrix)))
         _, before, after = self._pixels
-        return before @ _integrated(*span, self.bias.tolist()).T @ after
+        turned = _product(_transposed(*_integrated(*span, self._bias)), after)
+        return np.array(_product(before, turned))
 
 
 def _floats(rate: Sequence[float]) -> Tuple[float, float, float]:
@@ -216,48 +229,85 @@ def _floats(rate: Sequence[float]) -> Tuple[float, float, float]:
     return float(x), float(y), float(z)
 
 
-def _integrated(stamps: List[float], rates: List[Tuple[float, ...]], edges: List[float],
-                bias: List[float]) -> np.ndarray:
+def _integrated(stamps: List[float], rates: List[Tuple[float, ...]], start: float, end: float,
+                bias: Tuple[float, float, float]) -> Tuple[float, float, float, float]:
     """
-    Integrate rates, linear between samples, over the intervals between edges.
+    Integrate rates, linear between samples, from ``start`` to ``end``.
 
-    Each interval turns by the exponential of its middle rate times its length (exact for a
-    constant rate), composed as unit quaternions in floats.
+    The edges are the two ends and the samples strictly between them. Each interval between
+    two edges turns by the exponential of its middle rate times its length (exact for a
+    constant rate), composed as unit quaternions in floats; between two samples the middle
+    rate is their mean, the cheap case every interval but the first and the last takes.
 
-    :param stamps: the samples' times, one before each interval and one after the last
+    :param stamps: the samples' times: one at or before ``start``, those inside, one at or
+        after ``end``
     :param rates: their rates
-    :param edges: the intervals' ends, each interval between two consecutive samples
+    :param start: the interval's start (IMU time)
+    :param end: its end
     :param bias: the rate bias taken off every rate
-    :return: the 3x3 product ``S₁ S₂ … Sₙ`` of the intervals' rotations, in time order
+    :return: the quaternion ``(w, x, y, z)`` (not normalised) of the product ``S₁ S₂ … Sₙ``
+        of the intervals' rotations, in time order
     """
-    w, qx, qy, qz = 1.0, 0.0, 0.0, 0.0
-    b0, b1, b2 = bias
+    if len(stamps) == 2:
+        return _turn(stamps[0], stamps[1], rates[0], rates[1], start, end, bias)
     sqrt, sin, cos = math.sqrt, math.sin, math.cos
-    earlier, before, (r0, r1, r2) = edges[0], stamps[0], rates[0]
-    for later, after, (n0, n1, n2) in zip(edges[1:], stamps[1:], rates[1:]):
-        share = ((earlier + later) * 0.5 - before) / (after - before)
-        length = later - earlier
-        vx = (r0 + (n0 - r0) * share - b0) * length
-        vy = (r1 + (n1 - r1) * share - b1) * length
-        vz = (r2 + (n2 - r2) * share - b2) * length
+    w, qx, qy, qz = _turn(stamps[0], stamps[1], rates[0], rates[1], start, stamps[1], bias)
+    d0, d1, d2 = (2.0 * offset for offset in bias)
+    before, (r0, r1, r2) = stamps[1], rates[1]
+    for after, (n0, n1, n2) in zip(stamps[2:-1], rates[2:-1]):
+        length = (after - before) * 0.5
+        vx, vy, vz = (r0 + n0 - d0) * length, (r1 + n1 - d1) * length, (r2 + n2 - d2) * length
         angle = sqrt(vx * vx + vy * vy + vz * vz)
-        half = 0.5 * angle
-        sine = sin(half) / angle if angle > 1e-8 else 0.5
-        c, x, y, z = cos(half), vx * sine, vy * sine, vz * sine
+        sine = sin(0.5 * angle) / angle if angle > 1e-8 else 0.5
+        c, x, y, z = cos(0.5 * angle), vx * sine, vy * sine, vz * sine
         w, qx, qy, qz = (w * c - qx * x - qy * y - qz * z, w * x + qx * c + qy * z - qz * y,
                          w * y - qx * z + qy * c + qz * x, w * z + qx * y - qy * x + qz * c)
-        earlier, before, r0, r1, r2 = later, after, n0, n1, n2
-    return _quaternion_matrix(w, qx, qy, qz)
+        before, r0, r1, r2 = after, n0, n1, n2
+    c, x, y, z = _turn(before, stamps[-1], (r0, r1, r2), rates[-1], before, end, bias)
+    return (w * c - qx * x - qy * y - qz * z, w * x + qx * c + qy * z - qz * y,
+            w * y - qx * z + qy * c + qz * x, w * z + qx * y - qy * x + qz * c)
 
 
-def _quaternion_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
-    """Return the rotation matrix of a quaternion (normalised first)."""
-    norm = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / norm, x / norm, y / norm, z / norm
-    return np.array([
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)]])
+def _turn(before: float, after: float, first: Tuple[float, ...], second: Tuple[float, ...],
+          earlier: float, later: float,
+          bias: Tuple[float, float, float]) -> Tuple[float, float, float, float]:
+    """Return the quaternion of ``[earlier, later]``, within samples at ``before``, ``after``."""
+    share = ((earlier + later) * 0.5 - before) / (after - before)
+    length = later - earlier
+    (r0, r1, r2), (n0, n1, n2), (b0, b1, b2) = first, second, bias
+    vx = (r0 + (n0 - r0) * share - b0) * length
+    vy = (r1 + (n1 - r1) * share - b1) * length
+    vz = (r2 + (n2 - r2) * share - b2) * length
+    angle = math.sqrt(vx * vx + vy * vy + vz * vz)
+    sine = math.sin(0.5 * angle) / angle if angle > 1e-8 else 0.5
+    return math.cos(0.5 * angle), vx * sine, vy * sine, vz * sine
+
+
+def _transposed(w: float, x: float, y: float, z: float) -> _Rows:
+    """Return the transpose of a quaternion's rotation matrix (normalised first), in rows."""
+    scale = 2.0 / (w * w + x * x + y * y + z * z)
+    wx, wy, wz = scale * w * x, scale * w * y, scale * w * z
+    xx, xy, xz = scale * x * x, scale * x * y, scale * x * z
+    yy, yz, zz = scale * y * y, scale * y * z, scale * z * z
+    return ((1.0 - yy - zz, xy + wz, xz - wy), (xy - wz, 1.0 - xx - zz, yz + wx),
+            (xz + wy, yz - wx, 1.0 - xx - yy))
+
+
+def _rows(matrix: np.ndarray) -> _Rows:
+    """Return a 3x3 matrix as rows of floats."""
+    return tuple(map(tuple, matrix.tolist()))
+
+
+def _product(left: _Rows, right: _Rows) -> _Rows:
+    """Return the product of two 3x3 matrices given in rows of floats."""
+    (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = left
+    (b0, b1, b2), (b3, b4, b5), (b6, b7, b8) = right
+    return ((a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7,
+             a0 * b2 + a1 * b5 + a2 * b8),
+            (a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7,
+             a3 * b2 + a4 * b5 + a5 * b8),
+            (a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7,
+             a6 * b2 + a7 * b5 + a8 * b8))
 
 
 def _inverse(intrinsics: np.ndarray) -> np.ndarray:

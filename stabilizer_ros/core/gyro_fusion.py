@@ -82,9 +82,9 @@ class GyroFusion:
         self._response: Optional[Tuple[tuple, Tuple[Tuple[float, ...], ...]]] = None
 
     @property
-    def bias(self) -> np.ndarray:
-        """Return the bias estimate taken off the rates (IMU frame, rad/s)."""
-        return np.array(self._bias)
+    def bias(self) -> Tuple[float, ...]:
+        """Return the bias estimate taken off the rates (IMU frame, rad/s, ``(x, y, z)``)."""
+        return self._bias
 
     def status(self) -> FusionStatus:
         """
@@ -119,39 +119,40 @@ class GyroFusion:
         before, after = matches
         mapped = cv2.perspectiveTransform(before.reshape(-1, 1, 2), homography).reshape(-1, 2)
         sums = _Sums((before, mapped, after), center)
-        on_points, _ = sums.similarity(0, 1)
+        on_points = Motion(*sums.similarity(0, 1)[:4])
         # The residual takes the gyro's points to the tracked ones; more than one similarity
         # leaves is parallax (near objects) or a bad track.
-        residual, spread = sums.similarity(1, 2)
+        scale, theta, tx, ty, spread = sums.similarity(1, 2)
         agreed = spread <= _RIGID_RMS and agrees(estimate.motion, on_points, size)
-        if len(self._agreement) == _AGREEMENT_WINDOW:
-            self._agreed -= self._agreement[0]
-        self._agreement.append(agreed)
+        agreement = self._agreement
+        if len(agreement) == _AGREEMENT_WINDOW:
+            self._agreed -= agreement[0]
+        agreement.append(agreed)
         self._agreed += agreed
         if not agreed:
             return None
-        vector = (math.log(residual.scale), residual.theta, residual.tx, residual.ty)
-        self._learn_bias(vector, interval, intrinsics, camera_from_imu, center)
-        gain = self.config.fusion_gain
-        log_scale, theta, tx, ty = (low + gain * (value - low)
-                                    for low, value in zip(self._residual, vector))
+        self._learn_bias(theta, tx, ty, interval, intrinsics, camera_from_imu, center)
+        gain, (low_scale, low_theta, low_tx, low_ty) = self.config.fusion_gain, self._residual
+        log_scale = low_scale + gain * (math.log(scale) - low_scale)
+        theta, tx, ty = (low_theta + gain * (theta - low_theta), low_tx + gain * (tx - low_tx),
+                         low_ty + gain * (ty - low_ty))
         self._residual = (log_scale, theta, tx, ty)
         self._fused += 1
         return gyro.then(Motion(math.exp(log_scale), theta, tx, ty))
 
-    def _learn_bias(self, residual: Tuple[float, ...], interval: float, intrinsics: np.ndarray,
-                    camera_from_imu: np.ndarray, center: Center) -> None:
+    def _learn_bias(self, theta: float, tx: float, ty: float, interval: float,
+                    intrinsics: np.ndarray, camera_from_imu: np.ndarray, center: Center) -> None:
         """
-        Take one bias sample from a residual: a clipped running mean of the samples.
+        Take one bias sample from a residual's rotation and shift: a clipped running mean.
 
         The first :data:`_BIAS_START` give a median and a robust spread; after them each moves
         the mean by its deviation clipped to :data:`_BIAS_SPREAD` spreads, over the last
         :data:`_BIAS_WINDOW` or so.
         """
-        rates = self._rates(intrinsics, camera_from_imu, center)
-        _, theta, tx, ty = residual
-        sample = tuple(bias + (row[0] * theta + row[1] * tx + row[2] * ty) / interval
-                       for bias, row in zip(self._bias, rates))
+        theta, tx, ty = theta / interval, tx / interval, ty / interval
+        sample = tuple(bias + row[0] * theta + row[1] * tx + row[2] * ty
+                       for bias, row in zip(self._bias,
+                                            self._rates(intrinsics, camera_from_imu, center)))
         self._samples += 1
         if self._samples <= _BIAS_START:
             self._first.append(sample)
@@ -164,8 +165,10 @@ class GyroFusion:
         weight = 1.0 / min(self._samples, _BIAS_WINDOW)
         bias, spread = [], []
         for value, mean, width in zip(sample, self._bias, self._spread):
-            limit = _BIAS_SPREAD * max(width, _LEAST_SPREAD)
-            deviation = min(max(value - mean, -limit), limit)
+            limit = _BIAS_SPREAD * (width if width > _LEAST_SPREAD else _LEAST_SPREAD)
+            deviation = value - mean
+            deviation = limit if deviation > limit else -limit if deviation < -limit \
+                else deviation
             bias.append(mean + weight * deviation)
             # The mean absolute deviation of a normal spread is 0.8 of it.
             spread.append(width + weight * (1.2533 * abs(deviation) - width))
@@ -216,6 +219,11 @@ def tracked_moving(estimator: MotionEstimator, grey: np.ndarray, predicted: np.n
     return None
 
 
+# The column of ones the sums take the points' counts and coordinate sums from.
+_ONES = np.ones((512, 1))
+_ONES.flags.writeable = False
+
+
 class _Sums:
     """
     The sums behind least-squares similarities between sets of the same points.
@@ -231,17 +239,19 @@ class _Sums:
         :param sets: Nx2 arrays of the same points (pixels)
         :param center: the image centre the similarities are taken about
         """
-        columns = np.concatenate((*sets, np.ones((len(sets[0]), 1))), axis=1)
-        self._products = (columns.T @ columns).tolist()
+        count = len(sets[0])
+        ones = _ONES[:count] if count <= len(_ONES) else np.ones((count, 1))
+        # OpenCV's product of a matrix with itself: a third of the cost of numpy's matmul here.
+        self._products = cv2.mulTransposed(np.concatenate((*sets, ones), axis=1), True).tolist()
         self._center = complex(*center)
 
-    def similarity(self, first: int, second: int) -> Tuple[Motion, float]:
+    def similarity(self, first: int, second: int) -> Tuple[float, float, float, float, float]:
         """
         Fit the similarity taking the points of one set to another, about the centre.
 
         :param first: the index of the set the points come from
         :param second: the index of the set they go to
-        :return: the motion and the RMS distance it leaves, pixels
+        :return: the motion's ``(scale, theta, tx, ty)`` and the RMS distance it leaves, pixels
         """
         products = self._products
         count = products[-1][-1]
@@ -254,9 +264,8 @@ class _Sums:
         cross = complex(products[x][u] + products[y][v], products[x][v] - products[y][u]) \
             - count * before.conjugate() * after
         if not norm_before > 0.0 or cross == 0.0:
-            return Motion(), math.inf  # the points on one spot: no similarity to fit
+            return 1.0, 0.0, 0.0, 0.0, math.inf  # the points on one spot: nothing to fit
         a = cross / norm_before
         b = after - self._center - a * (before - self._center)
         left = max(norm_after - abs(cross) ** 2 / norm_before, 0.0)
-        return Motion(abs(a), math.atan2(a.imag, a.real), b.real, b.imag), \
-            math.sqrt(left / count)
+        return abs(a), math.atan2(a.imag, a.real), b.real, b.imag, math.sqrt(left / count)
