@@ -91,10 +91,13 @@ class Gyro:
         :return: False (and nothing kept) for a sample that is not finite or not after the
             last one
         """
-        x, y, z = _floats(rate)
-        stamps = self._stamps
-        if not (math.isfinite(stamp) and math.isfinite(x) and math.isfinite(y)
-                and math.isfinite(z)) or (stamps and stamp <= stamps[-1]):
+        # One sample comes every few frame milliseconds: no call here that is not needed.
+        if isinstance(rate, np.ndarray):
+            rate = rate.reshape(3).tolist()
+        x, y, z = rate
+        x, y, z, stamps, isfinite = float(x), float(y), float(z), self._stamps, math.isfinite
+        if not (isfinite(stamp) and isfinite(x) and isfinite(y) and isfinite(z)) \
+                or (stamps and stamp <= stamps[-1]):
             return False
         if len(stamps) == _KEPT:
             del stamps[:_KEPT // 2]
@@ -343,38 +346,56 @@ def homography_motion(homography: np.ndarray, center: Center) -> Motion:
     :param center: the image centre
     :return: the least-squares similarity
     """
-    cx, cy = center
-    points, fit, mean_before = _grid(float(cx), float(cy))
-    # Least squares in complex form about the centre: after - c = a (before - c) + b, with
-    # the grid's own terms computed once: ``a = Σ w (after - c)``, ``b = mean(after - c) -
-    # a mean(before - c)``, each linear in the mapped points' coordinates.
-    a_real, a_imag, mean_x, mean_y = (fit @ cv2.perspectiveTransform(points, homography).ravel()
-                                      ).tolist()
-    a = complex(a_real, a_imag)
-    b = complex(mean_x - cx, mean_y - cy) - a * mean_before
+    cx, cy = float(center[0]), float(center[1])
+    columns, rows, norm, mean_before = _grid(cx, cy)
+    (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = np.asarray(homography).tolist()
+    # Least squares in complex form about the centre: after - c = a (before - c) + b, so
+    # ``a = Σ w after`` with the weights ``w = conj(before - mean) / Σ |before - mean|²``
+    # (they sum to zero: no centre taken off), ``b = mean(after - c) - a mean(before - c)``.
+    # The grid's points map in floats, a column at a time: a row's terms are shared.
+    sum_x = sum_y = real = imag = 0.0
+    for x, dx in columns:
+        x_top, y_top, w_top = h00 * x + h02, h10 * x + h12, h20 * x + h22
+        across_x = across_y = down_x = down_y = 0.0
+        for y, dy in rows:
+            w = w_top + h21 * y
+            w = 1.0 / w if abs(w) > _EPSILON else 0.0  # as cv2.perspectiveTransform
+            after_x, after_y = (x_top + h01 * y) * w, (y_top + h11 * y) * w
+            across_x += after_x
+            across_y += after_y
+            down_x += dy * after_x
+            down_y += dy * after_y
+        sum_x += across_x
+        sum_y += across_y
+        real += dx * across_x + down_y
+        imag += dx * across_y - down_x
+    a = complex(real, imag) / norm
+    count = _GRID * _GRID
+    b = complex(sum_x / count - cx, sum_y / count - cy) - a * mean_before
     return Motion(abs(a), math.atan2(a.imag, a.real), b.real, b.imag)
 
 
-@functools.lru_cache(maxsize=16)
-def _grid(cx: float, cy: float) -> Tuple[np.ndarray, np.ndarray, complex]:
-    """
-    Return the fitting grid about a centre: its points and the fit's constants.
+# The smallest projective denominator cv2.perspectiveTransform divides by (DBL_EPSILON).
+_EPSILON = 2.220446049250313e-16
 
-    :return: Nx1x2 points; the 4x2N matrix taking the mapped points' ``(x, y)`` to ``a`` (real
-        and imaginary parts) and to their mean; and the mean of ``before - c``
+
+@functools.lru_cache(maxsize=16)
+def _grid(cx: float, cy: float) -> Tuple[Tuple[Tuple[float, float], ...],
+                                         Tuple[Tuple[float, float], ...], float, complex]:
     """
-    xs, ys = np.meshgrid(np.linspace(0.0, 2.0 * cx, _GRID), np.linspace(0.0, 2.0 * cy, _GRID))
-    points = np.stack((xs.ravel(), ys.ravel()), axis=-1).reshape(-1, 1, 2)
-    before = xs.ravel() + 1j * ys.ravel() - complex(cx, cy)
-    offsets = np.conj(before - before.mean())
-    weights = offsets / (offsets @ np.conj(offsets))
-    # The weights sum to zero, so ``a = Σ w after`` needs no centre taken off.
-    fit = np.zeros((4, 2 * xs.size))
-    fit[0, 0::2], fit[0, 1::2] = weights.real, -weights.imag
-    fit[1, 0::2], fit[1, 1::2] = weights.imag, weights.real
-    fit[2, 0::2] = fit[3, 1::2] = 1.0 / xs.size
-    points.flags.writeable = fit.flags.writeable = False
-    return points, fit, complex(before.mean())
+    Return the fitting grid about a centre and the fit's constants.
+
+    :return: the grid's columns and rows, each a coordinate and its offset from the mean
+        (for the weights); ``Σ |before - mean|²`` over the grid; the mean of ``before - c``
+    """
+    xs = np.linspace(0.0, 2.0 * cx, _GRID)
+    ys = np.linspace(0.0, 2.0 * cy, _GRID)
+    mean_x, mean_y = float(xs.mean()), float(ys.mean())
+    offsets_x, offsets_y = xs - mean_x, ys - mean_y
+    norm = _GRID * float(offsets_x @ offsets_x + offsets_y @ offsets_y)
+    columns = tuple(zip(xs.tolist(), offsets_x.tolist()))
+    return columns, tuple(zip(ys.tolist(), offsets_y.tolist())), norm, \
+        complex(mean_x - cx, mean_y - cy)
 
 
 def camera_from_imu(config: ImuConfig) -> np.ndarray:

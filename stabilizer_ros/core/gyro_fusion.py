@@ -150,12 +150,14 @@ class GyroFusion:
         :data:`_BIAS_WINDOW` or so.
         """
         theta, tx, ty = theta / interval, tx / interval, ty / interval
-        sample = tuple(bias + row[0] * theta + row[1] * tx + row[2] * ty
-                       for bias, row in zip(self._bias,
-                                            self._rates(intrinsics, camera_from_imu, center)))
+        (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = self._rates(intrinsics, camera_from_imu,
+                                                               center)
+        # The deviations from the mean: the sample is the mean plus the rotation's rate.
+        deviations = (x0 * theta + x1 * tx + x2 * ty, y0 * theta + y1 * tx + y2 * ty,
+                      z0 * theta + z1 * tx + z2 * ty)
         self._samples += 1
         if self._samples <= _BIAS_START:
-            self._first.append(sample)
+            self._first.append(tuple(mean + rate for mean, rate in zip(self._bias, deviations)))
             if self._samples == _BIAS_START:
                 first = np.array(self._first)
                 median = np.median(first, axis=0)
@@ -164,9 +166,8 @@ class GyroFusion:
             return
         weight = 1.0 / min(self._samples, _BIAS_WINDOW)
         bias, spread = [], []
-        for value, mean, width in zip(sample, self._bias, self._spread):
+        for deviation, mean, width in zip(deviations, self._bias, self._spread):
             limit = _BIAS_SPREAD * (width if width > _LEAST_SPREAD else _LEAST_SPREAD)
-            deviation = value - mean
             deviation = limit if deviation > limit else -limit if deviation < -limit \
                 else deviation
             bias.append(mean + weight * deviation)

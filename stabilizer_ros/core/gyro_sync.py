@@ -16,7 +16,6 @@ set against the configured ``camera_from_imu``, tells a wrong mount.
 
 from collections import deque
 from dataclasses import dataclass, replace
-import functools
 import math
 from typing import Any, Deque, Dict, Optional, Tuple
 
@@ -130,6 +129,8 @@ class OffsetSync:
         self._added = 0
         # Searches in a row that scanned and found nothing: each doubles the wait for the next.
         self._misses = 0
+        # The last K and centre's key and the inverse Jacobian of rotation_motion there.
+        self._jacobian: Tuple[Any, Tuple[Tuple[float, ...], ...]] = (None, ())
         self.report = SyncReport()
 
     def observe(self, gyro: Gyro, start: float, end: float, motion: Motion,
@@ -166,13 +167,17 @@ class OffsetSync:
         :param intrinsics: 3x3 ``K`` of the images
         :param center: the image centre the motion is about
         """
-        if not end > start or (self._frames and start < self._frames[-1][0]):
-            self._frames.clear()
-        inverse = _inverse_jacobian(tuple(intrinsics.ravel().tolist()),
-                                    (float(center[0]), float(center[1])))
+        frames = self._frames
+        if not end > start or (frames and start < frames[-1][0]):
+            frames.clear()
+        key = (intrinsics.tobytes(), *center)
+        if self._jacobian[0] != key:
+            self._jacobian = (key, _inverse_jacobian(intrinsics, center))
+        (x0, x1, x2), (y0, y1, y2), (z0, z1, z2) = self._jacobian[1]
         tx, ty, theta, interval = motion.tx, motion.ty, motion.theta, end - start
-        self._frames.append((start, end, *((row[0] * tx + row[1] * ty + row[2] * theta)
-                                           / interval for row in inverse)))
+        frames.append((start, end, (x0 * tx + x1 * ty + x2 * theta) / interval,
+                       (y0 * tx + y1 * ty + y2 * theta) / interval,
+                       (z0 * tx + z1 * ty + z2 * theta) / interval))
         self._added += 1
 
     def due(self) -> bool:
@@ -343,11 +348,9 @@ def _correlation(first: np.ndarray, second: np.ndarray) -> float:
     return float(first @ second) / norms if norms > 0.0 else math.nan
 
 
-@functools.lru_cache(maxsize=8)
-def _inverse_jacobian(intrinsics: Tuple[float, ...],
-                      center: Tuple[float, float]) -> Tuple[Tuple[float, ...], ...]:
+def _inverse_jacobian(intrinsics: np.ndarray, center: Center) -> Tuple[Tuple[float, ...], ...]:
     """Return the map from a small motion's ``(tx, ty, theta)`` to the rotation vector (rows)."""
-    matrix = np.reshape(intrinsics, (3, 3))
+    matrix = np.array(intrinsics, dtype=np.float64).reshape(3, 3)
     columns = []
     for axis in range(3):
         motion = rotation_motion(rotation_about(axis, _PROBE), matrix, center)
