@@ -52,9 +52,9 @@ class Gyro:
         # floats (numpy's per-call cost is far above the arithmetic on a few 3-vectors).
         self._stamps: List[float] = []
         self._rates: List[Tuple[float, float, float]] = []
-        # The last K and mount's (key, K C, Cᵀ K⁻¹) for image_homography, the matrices as
-        # rows of floats.
-        self._pixels: Optional[Tuple[tuple, _Rows, _Rows]] = None
+        # The last K's key and mount, and their K C and Cᵀ K⁻¹ (rows of floats), for
+        # image_homography.
+        self._pixels: Optional[Tuple[tuple, np.ndarray, _Rows, _Rows]] = None
 
     @property
     def bias(self) -> Tuple[float, float, float]:
@@ -74,11 +74,13 @@ class Gyro:
         :param time_offset: seconds added to a frame stamp to give the IMU's time of it
         :raises ValueError: when ``camera_from_imu`` is not a rotation (nothing changes)
         """
-        rotation = np.asarray(camera_from_imu, dtype=np.float64)
+        rotation = np.array(camera_from_imu, dtype=np.float64)
         if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3),
                                                        atol=1e-6) \
                 or np.linalg.det(rotation) < 0:
             raise ValueError('camera_from_imu must be a 3x3 rotation matrix')
+        # A read-only copy: the homography's constants are kept while it is the one in use.
+        rotation.flags.writeable = False
         self.camera_from_imu = rotation
         self.time_offset = float(time_offset)
 
@@ -108,13 +110,6 @@ class Gyro:
 
     def _last(self) -> float:
         return self._stamps[-1] if self._stamps else -math.inf
-
-    def _around(self, start: float, end: float) -> Tuple[List[float], List[Tuple[float, ...]]]:
-        """Return the samples in ``[start, end]`` (IMU time) and one either side, if any."""
-        stamps = self._stamps
-        first = max(bisect.bisect_right(stamps, start) - 1, 0)
-        last = min(bisect.bisect_left(stamps, end) + 1, len(stamps))
-        return stamps[first:last], self._rates[first:last]
 
     def samples(self, start: float = -math.inf,
                 end: float = math.inf) -> Tuple[np.ndarray, np.ndarray]:
@@ -189,9 +184,13 @@ class Gyro:
         samples returned are one before each of those edges and one after the last.
         """
         start, end = start + self.time_offset, end + self.time_offset
-        stamps, rates = self._around(start, end)
-        if len(stamps) < 2 or stamps[0] > start or stamps[-1] < end:
+        # The samples in [start, end] and one either side, if any.
+        kept = self._stamps
+        first = bisect.bisect_right(kept, start) - 1
+        last = bisect.bisect_left(kept, end) + 1
+        if first < 0 or last > len(kept) or last - first < 2:
             return None
+        stamps, rates = kept[first:last], self._rates[first:last]
         # No gap between the edges is longer than the interval.
         if end - start > max_gap:
             edges = [start, *stamps[1:-1], end]
@@ -214,12 +213,12 @@ class Gyro:
         if span is None:
             return None
         # K Dᵀ K⁻¹ with D = C S Cᵀ: (K C) Sᵀ (Cᵀ K⁻¹), the outer two computed once.
-        key = (intrinsics.dtype, intrinsics.tobytes(), self.camera_from_imu.tobytes())
-        if self._pixels is None or self._pixels[0] != key:
+        key, mount = (intrinsics.dtype, intrinsics.tobytes()), self.camera_from_imu
+        if self._pixels is None or self._pixels[1] is not mount or self._pixels[0] != key:
             matrix = np.asarray(intrinsics, dtype=np.float64)
-            self._pixels = (key, _rows(matrix @ self.camera_from_imu),
-                            _rows(self.camera_from_imu.T @ np.linalg.inv(matrix)))
-        _, before, after = self._pixels
+            self._pixels = (key, mount, _rows(matrix @ mount),
+                            _rows(mount.T @ np.linalg.inv(matrix)))
+        _, _, before, after = self._pixels
         turned = _product(_transposed(*_integrated(*span, self._bias)), after)
         return np.array(_product(before, turned))
 

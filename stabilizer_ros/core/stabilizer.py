@@ -143,6 +143,8 @@ class Stabilizer:
         self._fusion = GyroFusion(imu)
         # The camera's K for the gyro's image motion (its camera_info); None: the focal length.
         self.intrinsics: Optional[np.ndarray] = None
+        # The K of imu.focal_length and the images' size, with the two.
+        self._focal: Optional[Tuple[Tuple[float, Tuple[int, int]], np.ndarray]] = None
         # Frames waiting for the gyro samples up to their stamp (none without a gyro).
         self._waiting: Deque[Tuple[np.ndarray, float, Any]] = deque()
         self._segment: Optional[_Segment] = None
@@ -329,7 +331,11 @@ class Stabilizer:
 
     def _fused_step(self, segment: _Segment, estimate: MotionEstimate, predicted: np.ndarray,
                     stamp: float) -> Optional[Tuple[Motion, str]]:
-        """Fuse a measured frame's step with the gyro's; the bias learnt applies from now on."""
+        """
+        Fuse a measured frame's step with the gyro's; the bias learnt applies from now on.
+
+        The fused step is the frame's kept step: :meth:`_advance_path` keeps it.
+        """
         center = image_center(*segment.size)
         camera = (self._gyro_intrinsics(segment.size), self._gyro.camera_from_imu, center,
                   segment.size)
@@ -337,10 +343,7 @@ class Stabilizer:
                                   stamp - segment.last_stamp,
                                   homography_motion(predicted, center), camera)
         self._gyro.bias = self._fusion.bias
-        if fused is None:
-            return None
-        segment.kept_steps[-1] = fused.vector()
-        return fused, StepSource.FUSED
+        return None if fused is None else (fused, StepSource.FUSED)
 
     def _gyro_prediction(self, segment: _Segment, stamp: float) -> Optional[np.ndarray]:
         """Return the gyro's ``cur_from_prev`` homography since the last frame, if it has one."""
@@ -363,7 +366,13 @@ class Stabilizer:
         if self.intrinsics is not None:
             return self.intrinsics
         focal = self._config.imu.focal_length
-        return focal_intrinsics(focal, *size) if focal > 0.0 else None
+        if focal <= 0.0:
+            return None
+        if self._focal is None or self._focal[0] != (focal, size):  # made once, used thrice
+            intrinsics = focal_intrinsics(focal, *size)
+            intrinsics.flags.writeable = False
+            self._focal = ((focal, size), intrinsics)
+        return self._focal[1]
 
     def _measure(self, segment: _Segment, grey: np.ndarray,
                  predicted: Optional[np.ndarray]) -> Tuple[MotionEstimate, float]:
