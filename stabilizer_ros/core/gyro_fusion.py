@@ -119,11 +119,12 @@ class GyroFusion:
         before, after = matches
         mapped = cv2.perspectiveTransform(before.reshape(-1, 1, 2), homography).reshape(-1, 2)
         sums = _Sums((before, mapped, after), center)
-        on_points = Motion(*sums.similarity(0, 1)[:4])
         # The residual takes the gyro's points to the tracked ones; more than one similarity
-        # leaves is parallax (near objects) or a bad track.
+        # leaves is parallax (near objects) or a bad track. Then the gyro's motion on the
+        # points must match the tracker's.
         scale, theta, tx, ty, spread = sums.similarity(1, 2)
-        agreed = spread <= _RIGID_RMS and agrees(estimate.motion, on_points, size)
+        agreed = spread <= _RIGID_RMS and \
+            agrees(estimate.motion, Motion(*sums.similarity(0, 1)[:4]), size)
         agreement = self._agreement
         if len(agreement) == _AGREEMENT_WINDOW:
             self._agreed -= agreement[0]
