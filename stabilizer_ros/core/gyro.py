@@ -93,7 +93,7 @@ class Gyro:
         :return: False (and nothing kept) for a sample that is not finite or not after the
             last one
         """
-        # One sample comes every few frame milliseconds: no call here that is not needed.
+        # Called for every sample (a dozen a frame at 400 Hz): no helper call.
         if isinstance(rate, np.ndarray):
             rate = rate.reshape(3).tolist()
         x, y, z = rate

@@ -243,7 +243,7 @@ class _Sums:
         """
         count = len(sets[0])
         ones = _ONES[:count] if count <= len(_ONES) else np.ones((count, 1))
-        # OpenCV's product of a matrix with itself: a third of the cost of numpy's matmul here.
+        # OpenCV's product of a matrix with itself: on these few columns, cheaper than matmul.
         self._products = cv2.mulTransposed(np.concatenate((*sets, ones), axis=1), True).tolist()
         self._center = complex(*center)
 
