@@ -27,6 +27,8 @@ OPTICAL_FROM_FLU = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]
 # Samples kept: 8 s at 1 kHz, far more than any frame interval needs.
 _KEPT = 8192
 _GRID = 5  # points per side of the grid the similarity is fitted on
+# A 3x3 matrix as rows of floats: numpy's per-call cost is far above the arithmetic on it.
+_Rows = Tuple[Tuple[float, float, float], ...]
 
 
 class Gyro:
@@ -43,16 +45,26 @@ class Gyro:
         """
         self.camera_from_imu = OPTICAL_FROM_FLU
         self.time_offset = 0.0
-        # The rate bias (IMU frame, rad/s) taken off every sample integrated.
-        self.bias = np.zeros(3)
+        self._bias = (0.0, 0.0, 0.0)
         self.mount(camera_from_imu, time_offset)
         # The samples in plain lists, oldest first, the oldest half dropped when full: a query
         # is a binary search and a slice, and a frame's dozen samples are integrated in
         # floats (numpy's per-call cost is far above the arithmetic on a few 3-vectors).
         self._stamps: List[float] = []
         self._rates: List[Tuple[float, float, float]] = []
-        # The last K and mount's (key, K C, Cᵀ K⁻¹) for image_homography.
-        self._pixels: Optional[Tuple[tuple, np.ndarray, np.ndarray]] = None
+        # The last K's key and mount, and their K C and Cᵀ K⁻¹ (rows of floats), for
+        # image_homography.
+        self._pixels: Optional[Tuple[tuple, np.ndarray, _Rows, _Rows]] = None
+
+    @property
+    def bias(self) -> Tuple[float, float, float]:
+        """Return the rate bias taken off every sample integrated (IMU frame, rad/s)."""
+        return self._bias
+
+    @bias.setter
+    def bias(self, bias: Sequence[float]) -> None:
+        """Set the rate bias from any 3-vector (a tuple, a list, an array)."""
+        self._bias = _floats(bias)
 
     def mount(self, camera_from_imu: np.ndarray, time_offset: float) -> None:
         """
@@ -62,11 +74,13 @@ class Gyro:
         :param time_offset: seconds added to a frame stamp to give the IMU's time of it
         :raises ValueError: when ``camera_from_imu`` is not a rotation (nothing changes)
         """
-        rotation = np.asarray(camera_from_imu, dtype=np.float64)
+        rotation = np.array(camera_from_imu, dtype=np.float64)
         if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3),
                                                        atol=1e-6) \
                 or np.linalg.det(rotation) < 0:
             raise ValueError('camera_from_imu must be a 3x3 rotation matrix')
+        # A read-only copy: the homography's constants are kept while it is the one in use.
+        rotation.flags.writeable = False
         self.camera_from_imu = rotation
         self.time_offset = float(time_offset)
 
@@ -79,10 +93,13 @@ class Gyro:
         :return: False (and nothing kept) for a sample that is not finite or not after the
             last one
         """
-        x, y, z = _floats(rate)
-        stamps = self._stamps
-        if not (math.isfinite(stamp) and math.isfinite(x) and math.isfinite(y)
-                and math.isfinite(z)) or (stamps and stamp <= stamps[-1]):
+        # Called for every sample (a dozen a frame at 400 Hz): no helper call.
+        if isinstance(rate, np.ndarray):
+            rate = rate.reshape(3).tolist()
+        x, y, z = rate
+        x, y, z, stamps, isfinite = float(x), float(y), float(z), self._stamps, math.isfinite
+        if not (isfinite(stamp) and isfinite(x) and isfinite(y) and isfinite(z)) \
+                or (stamps and stamp <= stamps[-1]):
             return False
         if len(stamps) == _KEPT:
             del stamps[:_KEPT // 2]
@@ -93,13 +110,6 @@ class Gyro:
 
     def _last(self) -> float:
         return self._stamps[-1] if self._stamps else -math.inf
-
-    def _around(self, start: float, end: float) -> Tuple[List[float], List[Tuple[float, ...]]]:
-        """Return the samples in ``[start, end]`` (IMU time) and one either side, if any."""
-        stamps = self._stamps
-        first = max(bisect.bisect_right(stamps, start) - 1, 0)
-        last = min(bisect.bisect_left(stamps, end) + 1, len(stamps))
-        return stamps[first:last], self._rates[first:last]
 
     def samples(self, start: float = -math.inf,
                 end: float = math.inf) -> Tuple[np.ndarray, np.ndarray]:
@@ -163,26 +173,30 @@ class Gyro:
         span = self._span(start, end, max_gap)
         if span is None:
             return None
-        total = _integrated(*span, self.bias.tolist())
+        total = np.array(_transposed(*_integrated(*span, self._bias))).T
         return self.camera_from_imu @ total @ self.camera_from_imu.T
 
     def _span(self, start: float, end: float, max_gap: float) -> Optional[tuple]:
         """
-        Return the samples around an interval and its integration edges, if covered.
+        Return the samples around an interval and its ends in IMU time, if covered.
 
-        The edges are the interval's ends and the samples strictly inside it: the samples
-        returned are one before each edge interval and one after.
+        The interval is integrated between its ends and the samples strictly inside it: the
+        samples returned are one before each of those edges and one after the last.
         """
         start, end = start + self.time_offset, end + self.time_offset
-        stamps, rates = self._around(start, end)
-        if len(stamps) < 2 or stamps[0] > start or stamps[-1] < end:
+        # The samples in [start, end] and one either side, if any.
+        kept = self._stamps
+        first = bisect.bisect_right(kept, start) - 1
+        last = bisect.bisect_left(kept, end) + 1
+        if first < 0 or last > len(kept) or last - first < 2:
             return None
-        edges = [start, *stamps[1:-1], end]
+        stamps, rates = kept[first:last], self._rates[first:last]
         # No gap between the edges is longer than the interval.
-        if end - start > max_gap and \
-                max(later - earlier for earlier, later in zip(edges, edges[1:])) > max_gap:
-            return None
-        return stamps, rates, edges
+        if end - start > max_gap:
+            edges = [start, *stamps[1:-1], end]
+            if max(later - earlier for earlier, later in zip(edges, edges[1:])) > max_gap:
+                return None
+        return stamps, rates, start, end
 
     def image_homography(self, start: float, end: float, intrinsics: np.ndarray,
                          max_gap: float) -> Optional[np.ndarray]:
@@ -199,13 +213,14 @@ class Gyro:
         if span is None:
             return None
         # K Dᵀ K⁻¹ with D = C S Cᵀ: (K C) Sᵀ (Cᵀ K⁻¹), the outer two computed once.
-        key = (intrinsics.dtype, intrinsics.tobytes(), self.camera_from_imu.tobytes())
-        if self._pixels is None or self._pixels[0] != key:
+        key, mount = (intrinsics.dtype, intrinsics.tobytes()), self.camera_from_imu
+        if self._pixels is None or self._pixels[1] is not mount or self._pixels[0] != key:
             matrix = np.asarray(intrinsics, dtype=np.float64)
-            self._pixels = (key, matrix @ self.camera_from_imu,
-                            self.camera_from_imu.T @ np.linalg.inv(matrix))
-        _, before, after = self._pixels
-        return before @ _integrated(*span, self.bias.tolist()).T @ after
+            self._pixels = (key, mount, _rows(matrix @ mount),
+                            _rows(mount.T @ np.linalg.inv(matrix)))
+        _, _, before, after = self._pixels
+        turned = _product(_transposed(*_integrated(*span, self._bias)), after)
+        return np.array(_product(before, turned))
 
 
 def _floats(rate: Sequence[float]) -> Tuple[float, float, float]:
@@ -216,48 +231,85 @@ def _floats(rate: Sequence[float]) -> Tuple[float, float, float]:
     return float(x), float(y), float(z)
 
 
-def _integrated(stamps: List[float], rates: List[Tuple[float, ...]], edges: List[float],
-                bias: List[float]) -> np.ndarray:
+def _integrated(stamps: List[float], rates: List[Tuple[float, ...]], start: float, end: float,
+                bias: Tuple[float, float, float]) -> Tuple[float, float, float, float]:
     """
-    Integrate rates, linear between samples, over the intervals between edges.
+    Integrate rates, linear between samples, from ``start`` to ``end``.
 
-    Each interval turns by the exponential of its middle rate times its length (exact for a
-    constant rate), composed as unit quaternions in floats.
+    The edges are the two ends and the samples strictly between them. Each interval between
+    two edges turns by the exponential of its middle rate times its length (exact for a
+    constant rate), composed as unit quaternions in floats; between two samples the middle
+    rate is their mean, the cheap case every interval but the first and the last takes.
 
-    :param stamps: the samples' times, one before each interval and one after the last
+    :param stamps: the samples' times: one at or before ``start``, those inside, one at or
+        after ``end``
     :param rates: their rates
-    :param edges: the intervals' ends, each interval between two consecutive samples
+    :param start: the interval's start (IMU time)
+    :param end: its end
     :param bias: the rate bias taken off every rate
-    :return: the 3x3 product ``S₁ S₂ … Sₙ`` of the intervals' rotations, in time order
+    :return: the quaternion ``(w, x, y, z)`` (not normalised) of the product ``S₁ S₂ … Sₙ``
+        of the intervals' rotations, in time order
     """
-    w, qx, qy, qz = 1.0, 0.0, 0.0, 0.0
-    b0, b1, b2 = bias
+    if len(stamps) == 2:
+        return _turn(stamps[0], stamps[1], rates[0], rates[1], start, end, bias)
     sqrt, sin, cos = math.sqrt, math.sin, math.cos
-    earlier, before, (r0, r1, r2) = edges[0], stamps[0], rates[0]
-    for later, after, (n0, n1, n2) in zip(edges[1:], stamps[1:], rates[1:]):
-        share = ((earlier + later) * 0.5 - before) / (after - before)
-        length = later - earlier
-        vx = (r0 + (n0 - r0) * share - b0) * length
-        vy = (r1 + (n1 - r1) * share - b1) * length
-        vz = (r2 + (n2 - r2) * share - b2) * length
+    w, qx, qy, qz = _turn(stamps[0], stamps[1], rates[0], rates[1], start, stamps[1], bias)
+    d0, d1, d2 = (2.0 * offset for offset in bias)
+    before, (r0, r1, r2) = stamps[1], rates[1]
+    for after, (n0, n1, n2) in zip(stamps[2:-1], rates[2:-1]):
+        length = (after - before) * 0.5
+        vx, vy, vz = (r0 + n0 - d0) * length, (r1 + n1 - d1) * length, (r2 + n2 - d2) * length
         angle = sqrt(vx * vx + vy * vy + vz * vz)
-        half = 0.5 * angle
-        sine = sin(half) / angle if angle > 1e-8 else 0.5
-        c, x, y, z = cos(half), vx * sine, vy * sine, vz * sine
+        sine = sin(0.5 * angle) / angle if angle > 1e-8 else 0.5
+        c, x, y, z = cos(0.5 * angle), vx * sine, vy * sine, vz * sine
         w, qx, qy, qz = (w * c - qx * x - qy * y - qz * z, w * x + qx * c + qy * z - qz * y,
                          w * y - qx * z + qy * c + qz * x, w * z + qx * y - qy * x + qz * c)
-        earlier, before, r0, r1, r2 = later, after, n0, n1, n2
-    return _quaternion_matrix(w, qx, qy, qz)
+        before, r0, r1, r2 = after, n0, n1, n2
+    c, x, y, z = _turn(before, stamps[-1], (r0, r1, r2), rates[-1], before, end, bias)
+    return (w * c - qx * x - qy * y - qz * z, w * x + qx * c + qy * z - qz * y,
+            w * y - qx * z + qy * c + qz * x, w * z + qx * y - qy * x + qz * c)
 
 
-def _quaternion_matrix(w: float, x: float, y: float, z: float) -> np.ndarray:
-    """Return the rotation matrix of a quaternion (normalised first)."""
-    norm = math.sqrt(w * w + x * x + y * y + z * z)
-    w, x, y, z = w / norm, x / norm, y / norm, z / norm
-    return np.array([
-        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
-        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
-        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)]])
+def _turn(before: float, after: float, first: Tuple[float, ...], second: Tuple[float, ...],
+          earlier: float, later: float,
+          bias: Tuple[float, float, float]) -> Tuple[float, float, float, float]:
+    """Return the quaternion of ``[earlier, later]``, within samples at ``before``, ``after``."""
+    share = ((earlier + later) * 0.5 - before) / (after - before)
+    length = later - earlier
+    (r0, r1, r2), (n0, n1, n2), (b0, b1, b2) = first, second, bias
+    vx = (r0 + (n0 - r0) * share - b0) * length
+    vy = (r1 + (n1 - r1) * share - b1) * length
+    vz = (r2 + (n2 - r2) * share - b2) * length
+    angle = math.sqrt(vx * vx + vy * vy + vz * vz)
+    sine = math.sin(0.5 * angle) / angle if angle > 1e-8 else 0.5
+    return math.cos(0.5 * angle), vx * sine, vy * sine, vz * sine
+
+
+def _transposed(w: float, x: float, y: float, z: float) -> _Rows:
+    """Return the transpose of a quaternion's rotation matrix (normalised first), in rows."""
+    scale = 2.0 / (w * w + x * x + y * y + z * z)
+    wx, wy, wz = scale * w * x, scale * w * y, scale * w * z
+    xx, xy, xz = scale * x * x, scale * x * y, scale * x * z
+    yy, yz, zz = scale * y * y, scale * y * z, scale * z * z
+    return ((1.0 - yy - zz, xy + wz, xz - wy), (xy - wz, 1.0 - xx - zz, yz + wx),
+            (xz + wy, yz - wx, 1.0 - xx - yy))
+
+
+def _rows(matrix: np.ndarray) -> _Rows:
+    """Return a 3x3 matrix as rows of floats."""
+    return tuple(map(tuple, matrix.tolist()))
+
+
+def _product(left: _Rows, right: _Rows) -> _Rows:
+    """Return the product of two 3x3 matrices given in rows of floats."""
+    (a0, a1, a2), (a3, a4, a5), (a6, a7, a8) = left
+    (b0, b1, b2), (b3, b4, b5), (b6, b7, b8) = right
+    return ((a0 * b0 + a1 * b3 + a2 * b6, a0 * b1 + a1 * b4 + a2 * b7,
+             a0 * b2 + a1 * b5 + a2 * b8),
+            (a3 * b0 + a4 * b3 + a5 * b6, a3 * b1 + a4 * b4 + a5 * b7,
+             a3 * b2 + a4 * b5 + a5 * b8),
+            (a6 * b0 + a7 * b3 + a8 * b6, a6 * b1 + a7 * b4 + a8 * b7,
+             a6 * b2 + a7 * b5 + a8 * b8))
 
 
 def _inverse(intrinsics: np.ndarray) -> np.ndarray:
@@ -293,38 +345,56 @@ def homography_motion(homography: np.ndarray, center: Center) -> Motion:
     :param center: the image centre
     :return: the least-squares similarity
     """
-    cx, cy = center
-    points, fit, mean_before = _grid(float(cx), float(cy))
-    # Least squares in complex form about the centre: after - c = a (before - c) + b, with
-    # the grid's own terms computed once: ``a = Σ w (after - c)``, ``b = mean(after - c) -
-    # a mean(before - c)``, each linear in the mapped points' coordinates.
-    a_real, a_imag, mean_x, mean_y = (fit @ cv2.perspectiveTransform(points, homography).ravel()
-                                      ).tolist()
-    a = complex(a_real, a_imag)
-    b = complex(mean_x - cx, mean_y - cy) - a * mean_before
+    cx, cy = float(center[0]), float(center[1])
+    columns, rows, norm, mean_before = _grid(cx, cy)
+    (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = np.asarray(homography).tolist()
+    # Least squares in complex form about the centre: after - c = a (before - c) + b, so
+    # ``a = Σ w after`` with the weights ``w = conj(before - mean) / Σ |before - mean|²``
+    # (they sum to zero: no centre taken off), ``b = mean(after - c) - a mean(before - c)``.
+    # The grid's points map in floats, a column at a time: a row's terms are shared.
+    sum_x = sum_y = real = imag = 0.0
+    for x, dx in columns:
+        x_top, y_top, w_top = h00 * x + h02, h10 * x + h12, h20 * x + h22
+        across_x = across_y = down_x = down_y = 0.0
+        for y, dy in rows:
+            w = w_top + h21 * y
+            w = 1.0 / w if abs(w) > _EPSILON else 0.0  # as cv2.perspectiveTransform
+            after_x, after_y = (x_top + h01 * y) * w, (y_top + h11 * y) * w
+            across_x += after_x
+            across_y += after_y
+            down_x += dy * after_x
+            down_y += dy * after_y
+        sum_x += across_x
+        sum_y += across_y
+        real += dx * across_x + down_y
+        imag += dx * across_y - down_x
+    a = complex(real, imag) / norm
+    count = _GRID * _GRID
+    b = complex(sum_x / count - cx, sum_y / count - cy) - a * mean_before
     return Motion(abs(a), math.atan2(a.imag, a.real), b.real, b.imag)
 
 
-@functools.lru_cache(maxsize=16)
-def _grid(cx: float, cy: float) -> Tuple[np.ndarray, np.ndarray, complex]:
-    """
-    Return the fitting grid about a centre: its points and the fit's constants.
+# The smallest projective denominator cv2.perspectiveTransform divides by (DBL_EPSILON).
+_EPSILON = 2.220446049250313e-16
 
-    :return: Nx1x2 points; the 4x2N matrix taking the mapped points' ``(x, y)`` to ``a`` (real
-        and imaginary parts) and to their mean; and the mean of ``before - c``
+
+@functools.lru_cache(maxsize=16)
+def _grid(cx: float, cy: float) -> Tuple[Tuple[Tuple[float, float], ...],
+                                         Tuple[Tuple[float, float], ...], float, complex]:
     """
-    xs, ys = np.meshgrid(np.linspace(0.0, 2.0 * cx, _GRID), np.linspace(0.0, 2.0 * cy, _GRID))
-    points = np.stack((xs.ravel(), ys.ravel()), axis=-1).reshape(-1, 1, 2)
-    before = xs.ravel() + 1j * ys.ravel() - complex(cx, cy)
-    offsets = np.conj(before - before.mean())
-    weights = offsets / (offsets @ np.conj(offsets))
-    # The weights sum to zero, so ``a = Σ w after`` needs no centre taken off.
-    fit = np.zeros((4, 2 * xs.size))
-    fit[0, 0::2], fit[0, 1::2] = weights.real, -weights.imag
-    fit[1, 0::2], fit[1, 1::2] = weights.imag, weights.real
-    fit[2, 0::2] = fit[3, 1::2] = 1.0 / xs.size
-    points.flags.writeable = fit.flags.writeable = False
-    return points, fit, complex(before.mean())
+    Return the fitting grid about a centre and the fit's constants.
+
+    :return: the grid's columns and rows, each a coordinate and its offset from the mean
+        (for the weights); ``Σ |before - mean|²`` over the grid; the mean of ``before - c``
+    """
+    xs = np.linspace(0.0, 2.0 * cx, _GRID)
+    ys = np.linspace(0.0, 2.0 * cy, _GRID)
+    mean_x, mean_y = float(xs.mean()), float(ys.mean())
+    offsets_x, offsets_y = xs - mean_x, ys - mean_y
+    norm = _GRID * float(offsets_x @ offsets_x + offsets_y @ offsets_y)
+    columns = tuple(zip(xs.tolist(), offsets_x.tolist()))
+    return columns, tuple(zip(ys.tolist(), offsets_y.tolist())), norm, \
+        complex(mean_x - cx, mean_y - cy)
 
 
 def camera_from_imu(config: ImuConfig) -> np.ndarray:
