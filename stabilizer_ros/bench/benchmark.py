@@ -14,7 +14,7 @@ import numpy as np
 
 from ..cli import format_size, int_type, sizes_type
 from ..core import Stabilizer, StabilizerConfig
-from ..core.gyro import focal_intrinsics
+from ..core.camera_motion import focal_intrinsics
 from ..core.stabilizer import STAGES
 from ..evaluation.synthetic import ShakySequence
 

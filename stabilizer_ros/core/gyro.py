@@ -6,27 +6,24 @@ optical frame (x right, y down, z forward). ``time_offset`` is added to a frame'
 the IMU time of the same instant. Between two frames the rates, linear between samples, are
 integrated with the exponential map, giving ``D``, the camera's rotation ``prev_from_cur`` in
 the sense of ``world_from_cur = world_from_prev · D``. A static scene point then moves by the
-pixel homography ``cur_from_prev = K Dᵀ K⁻¹``, and :func:`rotation_motion` fits the
-stabilizer's similarity to it.
+pixel homography ``cur_from_prev = K Dᵀ K⁻¹``, and :func:`.camera_motion.rotation_motion` fits
+the stabilizer's similarity to it.
 """
 
 import bisect
-import functools
 import math
 from typing import List, Optional, Sequence, Tuple
 
-import cv2
 import numpy as np
 
+from .camera_motion import rotation_about
 from .config import ImuConfig
-from .geometry import Center, Motion, scaled_homography
 
 # The optical frame of a camera looking along an FLU body's x axis (REP 103 body, REP 103
 # optical: x right, y down, z forward): camera x = -body y, camera y = -body z, camera z = body x.
 OPTICAL_FROM_FLU = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
 # Samples kept: 8 s at 1 kHz, far more than any frame interval needs.
 _KEPT = 8192
-_GRID = 5  # points per side of the grid the similarity is fitted on
 # A 3x3 matrix as rows of floats: numpy's per-call cost is far above the arithmetic on it.
 _Rows = Tuple[Tuple[float, float, float], ...]
 
@@ -312,91 +309,6 @@ def _product(left: _Rows, right: _Rows) -> _Rows:
              a6 * b2 + a7 * b5 + a8 * b8))
 
 
-def _inverse(intrinsics: np.ndarray) -> np.ndarray:
-    """Return ``K⁻¹``, computed once for each ``K`` (the same camera's, frame after frame)."""
-    return _cached_inverse(tuple(intrinsics.ravel().tolist()))
-
-
-@functools.lru_cache(maxsize=8)
-def _cached_inverse(values: Tuple[float, ...]) -> np.ndarray:
-    inverse = np.linalg.inv(np.reshape(values, (3, 3)))
-    inverse.flags.writeable = False
-    return inverse
-
-
-def rotation_motion(prev_from_cur: np.ndarray, intrinsics: np.ndarray,
-                    center: Center) -> Motion:
-    """
-    Fit the similarity ``cur_from_prev`` to the pixel motion of a pure camera rotation.
-
-    :param prev_from_cur: ``D`` from :meth:`Gyro.rotation`
-    :param intrinsics: 3x3 ``K`` of the image
-    :param center: the image centre (where the similarity is taken about)
-    :return: the motion, fitted on a grid over the image (exact for a roll about the axis)
-    """
-    return homography_motion(intrinsics @ prev_from_cur.T @ _inverse(intrinsics), center)
-
-
-def homography_motion(homography: np.ndarray, center: Center) -> Motion:
-    """
-    Fit a similarity about ``center`` to a pixel homography, on a grid over the image.
-
-    :param homography: 3x3 ``cur_from_prev``
-    :param center: the image centre
-    :return: the least-squares similarity
-    """
-    cx, cy = float(center[0]), float(center[1])
-    columns, rows, norm, mean_before = _grid(cx, cy)
-    (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = np.asarray(homography).tolist()
-    # Least squares in complex form about the centre: after - c = a (before - c) + b, so
-    # ``a = Σ w after`` with the weights ``w = conj(before - mean) / Σ |before - mean|²``
-    # (they sum to zero: no centre taken off), ``b = mean(after - c) - a mean(before - c)``.
-    # The grid's points map in floats, a column at a time: a row's terms are shared.
-    sum_x = sum_y = real = imag = 0.0
-    for x, dx in columns:
-        x_top, y_top, w_top = h00 * x + h02, h10 * x + h12, h20 * x + h22
-        across_x = across_y = down_x = down_y = 0.0
-        for y, dy in rows:
-            w = w_top + h21 * y
-            w = 1.0 / w if abs(w) > _EPSILON else 0.0  # as cv2.perspectiveTransform
-            after_x, after_y = (x_top + h01 * y) * w, (y_top + h11 * y) * w
-            across_x += after_x
-            across_y += after_y
-            down_x += dy * after_x
-            down_y += dy * after_y
-        sum_x += across_x
-        sum_y += across_y
-        real += dx * across_x + down_y
-        imag += dx * across_y - down_x
-    a = complex(real, imag) / norm
-    count = _GRID * _GRID
-    b = complex(sum_x / count - cx, sum_y / count - cy) - a * mean_before
-    return Motion(abs(a), math.atan2(a.imag, a.real), b.real, b.imag)
-
-
-# The smallest projective denominator cv2.perspectiveTransform divides by (DBL_EPSILON).
-_EPSILON = 2.220446049250313e-16
-
-
-@functools.lru_cache(maxsize=16)
-def _grid(cx: float, cy: float) -> Tuple[Tuple[Tuple[float, float], ...],
-                                         Tuple[Tuple[float, float], ...], float, complex]:
-    """
-    Return the fitting grid about a centre and the fit's constants.
-
-    :return: the grid's columns and rows, each a coordinate and its offset from the mean
-        (for the weights); ``Σ |before - mean|²`` over the grid; the mean of ``before - c``
-    """
-    xs = np.linspace(0.0, 2.0 * cx, _GRID)
-    ys = np.linspace(0.0, 2.0 * cy, _GRID)
-    mean_x, mean_y = float(xs.mean()), float(ys.mean())
-    offsets_x, offsets_y = xs - mean_x, ys - mean_y
-    norm = _GRID * float(offsets_x @ offsets_x + offsets_y @ offsets_y)
-    columns = tuple(zip(xs.tolist(), offsets_x.tolist()))
-    return columns, tuple(zip(ys.tolist(), offsets_y.tolist())), norm, \
-        complex(mean_x - cx, mean_y - cy)
-
-
 def camera_from_imu(config: ImuConfig) -> np.ndarray:
     """
     Return the rotation taking IMU-frame vectors to the camera's optical frame.
@@ -408,101 +320,3 @@ def camera_from_imu(config: ImuConfig) -> np.ndarray:
     imu_from_camera = (rotation_about(2, yaw) @ rotation_about(1, pitch)
                        @ rotation_about(0, roll))
     return imu_from_camera.T
-
-
-def rotation_about(axis: int, angle: float) -> np.ndarray:
-    """
-    Return the rotation by ``angle`` (rad, right-handed) about one coordinate axis.
-
-    :param axis: 0, 1 or 2 for x, y or z
-    :param angle: radians
-    :return: 3x3 rotation matrix
-    """
-    vector = np.zeros(3)
-    vector[axis] = angle
-    return cv2.Rodrigues(vector)[0]
-
-
-def focal_intrinsics(focal: float, width: int, height: int) -> np.ndarray:
-    """
-    Return ``K`` for a camera known only by its focal length, principal point at the centre.
-
-    :param focal: focal length in pixels
-    :param width: image width
-    :param height: image height
-    :return: 3x3 intrinsics
-    """
-    return np.array([[focal, 0.0, (width - 1) / 2.0], [0.0, focal, (height - 1) / 2.0],
-                     [0.0, 0.0, 1.0]])
-
-
-def rotation_vector(rotation: np.ndarray) -> np.ndarray:
-    """
-    Return a rotation's axis-angle vector (rad): the inverse of the exponential map.
-
-    Exact for the tiny rotations of a sample interval too, which ``cv2.Rodrigues`` rounds to
-    zero below about 1e-5 rad.
-
-    :param rotation: 3x3 rotation
-    :return: ``(x, y, z)``
-    """
-    rotation = np.asarray(rotation, dtype=np.float64)
-    skew = np.array((rotation[2, 1] - rotation[1, 2], rotation[0, 2] - rotation[2, 0],
-                     rotation[1, 0] - rotation[0, 1])) / 2.0
-    sine = float(np.linalg.norm(skew))
-    cosine = (np.trace(rotation) - 1.0) / 2.0
-    angle = math.atan2(sine, cosine)
-    return skew * (angle / sine if sine > 1e-12 else 1.0)
-
-
-# How far a measured motion beyond the jump limits may be from the gyro's and still be kept:
-# a share of the image size, and of the gyro's own motion (the similarity the tracker fits
-# and the one fitted to the rotation's homography differ for a wide turn).
-_AGREE_SIZE = 0.02
-_AGREE_SHARE = 0.2
-_AGREE_ANGLE = 0.01
-
-
-def agrees(measured: Motion, gyro: Motion, size: Tuple[int, int]) -> bool:
-    """
-    Tell whether a visual measurement matches the gyro's motion.
-
-    :param measured: the tracker's ``cur_from_prev``
-    :param gyro: the gyro's
-    :param size: the images' ``(width, height)``
-    :return: whether they agree within a share of the image and of the gyro's motion
-    """
-    width, height = size
-    return (abs(measured.tx - gyro.tx) <= _AGREE_SIZE * width + _AGREE_SHARE * abs(gyro.tx)
-            and abs(measured.ty - gyro.ty) <= _AGREE_SIZE * height + _AGREE_SHARE * abs(gyro.ty)
-            and abs(measured.theta - gyro.theta) <= _AGREE_ANGLE
-            and abs(math.log(measured.scale / gyro.scale)) <= _AGREE_ANGLE)
-
-
-def moved_with_camera(grey: np.ndarray, previous: np.ndarray,
-                      predicted: Optional[np.ndarray], size: Tuple[int, int]) -> bool:
-    """
-    Tell whether a frame that looks repeated moved as the gyro says the camera did.
-
-    A dark or low-contrast frame differs little from the last one even when it moved; a frame
-    repeated by a frozen link does not move at all. So with the gyro's homography, the frame
-    is a repeat only when it matches the last one better as it is than moved by the gyro.
-    """
-    if predicted is None:
-        return False
-    small = scaled_homography(predicted, grey.shape[1] / size[0])
-    corners = np.array([[[0.0, 0.0]], [[grey.shape[1] - 1.0, grey.shape[0] - 1.0]]])
-    if np.abs(cv2.perspectiveTransform(corners, small) - corners).max() < _REPEAT_MOTION:
-        return False  # the camera hardly moved: the two tests cannot be told apart
-    height, width = grey.shape
-    moved = cv2.warpPerspective(previous, small, (width, height), flags=cv2.INTER_LINEAR)
-    inside = cv2.warpPerspective(np.full_like(previous, 255), small, (width, height),
-                                 flags=cv2.INTER_NEAREST)
-    if cv2.countNonZero(inside) < inside.size // 4:
-        return False
-    still = cv2.mean(cv2.absdiff(grey, previous), mask=inside)[0]
-    return cv2.mean(cv2.absdiff(grey, moved), mask=inside)[0] < still
-
-
-# Below this motion (estimation-image pixels) a repeat and a still camera look alike.
-_REPEAT_MOTION = 0.25

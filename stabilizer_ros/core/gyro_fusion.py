@@ -20,10 +20,10 @@ from typing import Deque, List, Optional, Tuple
 import cv2
 import numpy as np
 
+from .camera_motion import agrees, homography_motion, rotation_about
 from .config import ImuConfig
 from .estimation import EstimateStatus, MotionEstimate, MotionEstimator
 from .geometry import Center, image_center, Motion
-from .gyro import agrees, homography_motion, rotation_about
 
 # The bias follows about the last this many samples (frames): 10 s at 30 fps; the bias
 # drifts slower than that.

@@ -3,13 +3,13 @@ The gyro's time offset and mount, found by matching its rotation with the visual
 
 Each frame vision measured gives the camera's rotation between two stamps: the similarity's
 ``tx``, ``ty`` and ``theta`` map back to a rotation vector through the Jacobian of
-:func:`.gyro.rotation_motion` at the identity (the fit over the image that turns the gyro's
-rotation into the stabilizer's motion, inverted). The gyro gives the same rotation over the same
-interval moved by the offset. As Gyroflow's sync does, the offset is searched over a span of
-recent frames: a coarse scan of the range, then a parabola through the cost about its lowest
-point for the sub-millisecond value. Both sides are turned into mean rates over each interval
-with their mean over the span removed (a constant gyro bias drops out), and the cost at an
-offset is what remains of vision after the best rotation of the gyro's rates onto it (the
+:func:`.camera_motion.rotation_motion` at the identity (the fit over the image that turns the
+gyro's rotation into the stabilizer's motion, inverted). The gyro gives the same rotation over
+the same interval moved by the offset. As Gyroflow's sync does, the offset is searched over a
+span of recent frames: a coarse scan of the range, then a parabola through the cost about its
+lowest point for the sub-millisecond value. Both sides are turned into mean rates over each
+interval with their mean over the span removed (a constant gyro bias drops out), and the cost
+at an offset is what remains of vision after the best rotation of the gyro's rates onto it (the
 orthogonal Procrustes fit): so the offset is found whatever the mount, and the fitted rotation,
 set against the configured ``camera_from_imu``, tells a wrong mount.
 """
@@ -21,8 +21,9 @@ from typing import Any, Deque, Dict, Optional, Tuple
 
 import numpy as np
 
+from .camera_motion import rotation_about, rotation_motion, rotation_vector
 from .geometry import Center, Motion
-from .gyro import Gyro, rotation_about, rotation_motion, rotation_vector
+from .gyro import Gyro
 
 # Frames kept for the search, and the fewest a first estimate needs.
 SPAN = 120

@@ -9,6 +9,7 @@ from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .camera_motion import agrees, focal_intrinsics, homography_motion, moved_with_camera
 from .compensation import Compensator
 from .config import IntentionConfig, StabilizerConfig
 from .estimation import (check_available, EstimateStatus, FIRST_FRAME, make_estimator,
@@ -17,8 +18,7 @@ from .frame import SegmentBreak, StabilizedFrame, StepSource
 from .freeze import FreezeDecision, FreezeDetector, FreezeReason, mean_abs_difference
 from .gap import bridge_gap
 from .geometry import IDENTITY, image_center, Motion
-from .gyro import (agrees, camera_from_imu, focal_intrinsics, Gyro, homography_motion,
-                   moved_with_camera)
+from .gyro import camera_from_imu, Gyro
 from .gyro_fusion import FusionStatus, GyroFusion, tracked_moving
 from .gyro_sync import OffsetSync, SyncReport
 from .intention import CropAwareIntention, intention_at

@@ -18,9 +18,9 @@ import cv2
 import numpy as np
 
 from .synthetic import texture
+from ..core.camera_motion import focal_intrinsics, rotation_about, rotation_motion, rotation_vector
 from ..core.geometry import image_center, Motion
-from ..core.gyro import (focal_intrinsics, OPTICAL_FROM_FLU, rotation_about, rotation_motion,
-                         rotation_vector)
+from ..core.gyro import OPTICAL_FROM_FLU
 
 STRETCH_KINDS = ('featureless', 'dark', 'fast_yaw')
 _RATE_STEP = 1e-4  # seconds, for the attitude's numerical derivative

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 from stabilizer_ros.core import image_center, Stabilizer, StabilizerConfig
+from stabilizer_ros.core.camera_motion import focal_intrinsics, homography_motion, rotation_motion
 from stabilizer_ros.core.config import ImuConfig
-from stabilizer_ros.core.gyro import (camera_from_imu, focal_intrinsics, Gyro,
-                                      homography_motion, OPTICAL_FROM_FLU, rotation_motion)
+from stabilizer_ros.core.gyro import camera_from_imu, Gyro, OPTICAL_FROM_FLU
 from stabilizer_ros.evaluation.gyro_flight import ImuNoise, RotationFlight, Stretch
 
 K = focal_intrinsics(500.0, 640, 480)

@@ -6,9 +6,10 @@ import cv2
 import numpy as np
 import pytest
 from stabilizer_ros.core import Motion, Stabilizer, StabilizerConfig
+from stabilizer_ros.core.camera_motion import focal_intrinsics, homography_motion
 from stabilizer_ros.core.config import ImuConfig
 from stabilizer_ros.core.estimation import MotionEstimate
-from stabilizer_ros.core.gyro import focal_intrinsics, homography_motion, OPTICAL_FROM_FLU
+from stabilizer_ros.core.gyro import OPTICAL_FROM_FLU
 from stabilizer_ros.core.gyro_fusion import GyroFusion
 from stabilizer_ros.evaluation.gyro_flight import ImuNoise, RotationFlight, Stretch
 from stabilizer_ros.evaluation.paper_metrics import step_jitter

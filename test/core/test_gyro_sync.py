@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 from stabilizer_ros.core import image_center, Motion, Stabilizer, StabilizerConfig
+from stabilizer_ros.core.camera_motion import focal_intrinsics
 from stabilizer_ros.core.config import ImuConfig
-from stabilizer_ros.core.gyro import focal_intrinsics, Gyro, OPTICAL_FROM_FLU
+from stabilizer_ros.core.gyro import Gyro, OPTICAL_FROM_FLU
 from stabilizer_ros.core.gyro_sync import MountStatus, OffsetSync
 from stabilizer_ros.evaluation.gyro_flight import RotationFlight
 
