@@ -28,6 +28,7 @@ from rostools import image_message, private_domain_id, RosHarness, set_stamp, wa
 from sensor_msgs.msg import CompressedImage, Image
 from stabilizer_ros.bench.processes import NodeProcess
 from stabilizer_ros.bridge import conversions
+from stabilizer_ros.bridge.settings import Settings
 from stabilizer_ros.core import Stabilizer
 from stabilizer_ros.core.estimation import EstimateStatus
 
@@ -38,10 +39,12 @@ DRAIN_SECONDS = 60.0
 BURST_FACTOR = 10.0
 FLUSH_TIMEOUT = 0.5
 # Good frames the camera lets be in flight (sent, not yet out) before a steady frame waits. The
-# node holds 11 (window_after) and queues 60 (queue_size): with at most this many out before a
-# burst of 30, a node slower than the camera on a loaded machine still drops none. A node that
-# keeps up never makes the camera wait.
-IN_FLIGHT = 60 + 11 - 30 - 2
+# node (at its defaults) holds window_after and queues queue_size: with at most this many out
+# before a burst of LONGEST_BURST, a node slower than the camera on a loaded machine still drops
+# none. A node that keeps up never makes the camera wait.
+LONGEST_BURST = 30  # fault_scenarios.bursts
+IN_FLIGHT = (Settings().node.queue_size + Settings().core.intention.window_after
+             - LONGEST_BURST - 2)
 ROOM_SECONDS = 2.0  # the longest a frame waits for room (frames lost to a node restart never come)
 STALL_SECONDS = 4 * FLUSH_TIMEOUT
 DRIVER_AWAY_SECONDS = 2 * FLUSH_TIMEOUT
@@ -383,7 +386,7 @@ class Camera:
         self.restart_started = 0.0  # when the last restart's new node was started
         self._next = time.monotonic()
         self._good_sent = 0
-        self._never_out = 0  # good frames given up on (sent while no node ran)
+        self._never_out = 0  # good frames given up on (lost to a node restart)
 
     def _create(self) -> Any:
         publisher = self._ros.publisher(self._type, self._topic, reliable=True, depth=300)
