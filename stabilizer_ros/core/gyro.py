@@ -90,19 +90,18 @@ class Gyro:
         :return: False (and nothing kept) for a sample that is not finite or not after the
             last one
         """
-        # Called for every sample (a dozen a frame at 400 Hz): no helper call.
-        if isinstance(rate, np.ndarray):
-            rate = rate.reshape(3).tolist()
-        x, y, z = rate
-        x, y, z, stamps, isfinite = float(x), float(y), float(z), self._stamps, math.isfinite
-        if not (isfinite(stamp) and isfinite(x) and isfinite(y) and isfinite(z)) \
+        # Called for every sample (a dozen a frame at 400 Hz): x - x is 0.0 for a finite
+        # float, nan otherwise.
+        x, y, z = rate = _floats(rate)
+        stamp, stamps = float(stamp), self._stamps
+        if not (stamp - stamp) + (x - x) + (y - y) + (z - z) == 0.0 \
                 or (stamps and stamp <= stamps[-1]):
             return False
         if len(stamps) == _KEPT:
             del stamps[:_KEPT // 2]
             del self._rates[:_KEPT // 2]
-        stamps.append(float(stamp))
-        self._rates.append((x, y, z))
+        stamps.append(stamp)
+        self._rates.append(rate)
         return True
 
     def _last(self) -> float:
@@ -222,6 +221,10 @@ class Gyro:
 
 def _floats(rate: Sequence[float]) -> Tuple[float, float, float]:
     """Return a 3-vector as three floats (a 3-element array of any shape too)."""
+    if rate.__class__ is tuple and len(rate) == 3:
+        x, y, z = rate
+        if x.__class__ is float and y.__class__ is float and z.__class__ is float:
+            return rate  # the common case, kept as it is: no new tuple
     if isinstance(rate, np.ndarray):
         rate = rate.reshape(3).tolist()
     x, y, z = rate

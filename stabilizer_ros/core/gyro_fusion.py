@@ -118,13 +118,11 @@ class GyroFusion:
             self._size, self._residual = size, (0.0,) * 4
         before, after = matches
         mapped = cv2.perspectiveTransform(before.reshape(-1, 1, 2), homography).reshape(-1, 2)
-        sums = _Sums((before, mapped, after), center)
         # The residual takes the gyro's points to the tracked ones; more than one similarity
         # leaves is parallax (near objects) or a bad track. Then the gyro's motion on the
         # points must match the tracker's.
-        scale, theta, tx, ty, spread = sums.similarity(1, 2)
-        agreed = spread <= _RIGID_RMS and \
-            agrees(estimate.motion, Motion(*sums.similarity(0, 1)[:4]), size)
+        (scale, theta, tx, ty, spread), on_points = _fits(before, mapped, after, center)
+        agreed = spread <= _RIGID_RMS and agrees(estimate.motion, on_points, size)
         agreement = self._agreement
         if len(agreement) == _AGREEMENT_WINDOW:
             self._agreed -= agreement[0]
@@ -226,48 +224,62 @@ _ONES = np.ones((512, 1))
 _ONES.flags.writeable = False
 
 
-class _Sums:
+def _fits(before: np.ndarray, mapped: np.ndarray, after: np.ndarray,
+          center: Center) -> Tuple[Tuple[float, ...], Motion]:
     """
-    The sums behind least-squares similarities between sets of the same points.
+    Fit the least-squares similarities, about the centre, between three sets of the same points.
 
     One matrix product gives every set's coordinate sums and every pair's cross products, so
     each fit is a few float operations, whatever the number of points.
+
+    :param before: the points in the previous frame, Nx2 (pixels)
+    :param mapped: where the gyro's homography takes them
+    :param after: where the tracker found them
+    :param center: the image centre the similarities are taken about
+    :return: ``mapped`` to ``after`` as ``(scale, theta, tx, ty)`` and the RMS distance it
+        leaves (pixels), and the motion of ``before`` to ``mapped``
     """
+    points = len(before)
+    ones = _ONES[:points] if points <= len(_ONES) else np.ones((points, 1))
+    # OpenCV's product of a matrix with itself: on these few columns, cheaper than matmul.
+    rows = cv2.mulTransposed(np.concatenate((before, mapped, after, ones), axis=1),
+                             True).tolist()
+    # The last row: the coordinate sums and the count; the first four: the cross products.
+    (bx, by, mx, my, ax, ay, count), row_x, row_y, row_u, row_v = rows[6], *rows[:4]
+    norm_before, norm_mapped = row_x[0] + row_y[1], row_u[2] + row_v[3]
+    norm_after = rows[4][4] + rows[5][5]
+    residual = _fit((mx, my, norm_mapped), (ax, ay, norm_after),
+                    (row_u[4] + row_v[5], row_u[5] - row_v[4]), count, center)
+    gyro = _fit((bx, by, norm_before), (mx, my, norm_mapped),
+                (row_x[2] + row_y[3], row_x[3] - row_y[2]), count, center)
+    return residual, Motion(*gyro[:4])
 
-    def __init__(self, sets: Tuple[np.ndarray, ...], center: Center) -> None:
-        """
-        Take the sums over point sets.
 
-        :param sets: Nx2 arrays of the same points (pixels)
-        :param center: the image centre the similarities are taken about
-        """
-        count = len(sets[0])
-        ones = _ONES[:count] if count <= len(_ONES) else np.ones((count, 1))
-        # OpenCV's product of a matrix with itself: on these few columns, cheaper than matmul.
-        self._products = cv2.mulTransposed(np.concatenate((*sets, ones), axis=1), True).tolist()
-        self._center = complex(*center)
+def _fit(first: Tuple[float, float, float], second: Tuple[float, float, float],
+         cross: Tuple[float, float], count: float,
+         center: Center) -> Tuple[float, float, float, float, float]:
+    """
+    Fit the similarity taking one set of points to another from their sums, in floats.
 
-    def similarity(self, first: int, second: int) -> Tuple[float, float, float, float, float]:
-        """
-        Fit the similarity taking the points of one set to another, about the centre.
-
-        :param first: the index of the set the points come from
-        :param second: the index of the set they go to
-        :return: the motion's ``(scale, theta, tx, ty)`` and the RMS distance it leaves, pixels
-        """
-        products = self._products
-        count = products[-1][-1]
-        x, y, u, v = 2 * first, 2 * first + 1, 2 * second, 2 * second + 1
-        before = complex(products[x][-1], products[y][-1]) / count
-        after = complex(products[u][-1], products[v][-1]) / count
-        # Sums over the points less their means: |before|², |after|² and conj(before) after.
-        norm_before = products[x][x] + products[y][y] - count * abs(before) ** 2
-        norm_after = products[u][u] + products[v][v] - count * abs(after) ** 2
-        cross = complex(products[x][u] + products[y][v], products[x][v] - products[y][u]) \
-            - count * before.conjugate() * after
-        if not norm_before > 0.0 or cross == 0.0:
-            return 1.0, 0.0, 0.0, 0.0, math.inf  # the points on one spot: nothing to fit
-        a = cross / norm_before
-        b = after - self._center - a * (before - self._center)
-        left = max(norm_after - abs(cross) ** 2 / norm_before, 0.0)
-        return abs(a), math.atan2(a.imag, a.real), b.real, b.imag, math.sqrt(left / count)
+    :param first: the sums of the points the similarity takes: ``x``, ``y`` and ``x² + y²``
+    :param second: those of the points they go to
+    :param cross: the sum of conj(first point) · second point, real and imaginary parts
+    :param count: the number of points
+    :param center: the image centre the similarity is taken about
+    :return: ``(scale, theta, tx, ty)`` and the RMS distance the fit leaves, pixels
+    """
+    (sum_x, sum_y, norm_before), (sum_u, sum_v, norm_after), (real, imag) = first, second, cross
+    x, y, u, v = sum_x / count, sum_y / count, sum_u / count, sum_v / count
+    # About the means: the norms and conj(before) after, a = cross / norm_before.
+    norm_before -= count * (x * x + y * y)
+    norm_after -= count * (u * u + v * v)
+    real -= count * (x * u + y * v)
+    imag -= count * (x * v - y * u)
+    if not norm_before > 0.0 or real == imag == 0.0:
+        return 1.0, 0.0, 0.0, 0.0, math.inf  # the points on one spot: nothing to fit
+    a_real, a_imag = real / norm_before, imag / norm_before
+    x, y = x - center[0], y - center[1]
+    left = max(norm_after - (real * real + imag * imag) / norm_before, 0.0)
+    return math.hypot(a_real, a_imag), math.atan2(a_imag, a_real), \
+        u - center[0] - (a_real * x - a_imag * y), v - center[1] - (a_real * y + a_imag * x), \
+        math.sqrt(left / count)

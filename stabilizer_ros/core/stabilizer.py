@@ -251,12 +251,12 @@ class Stabilizer:
         outputs = self._break_segment_if_needed(image, stamp)
         start = time.perf_counter()
         segment = self._segment
+        predicted, turned = self._gyro_prediction(segment, stamp)
         grey = to_estimation_grey(image, self._config.estimation.scale)
         prepared = time.perf_counter()
-        predicted = self._gyro_prediction(segment, stamp)
         estimate, difference = self._measure(segment, grey, predicted)
         decision = segment.detector.decide(estimate, stamp, difference)
-        gyro = None if predicted is None or not decision.frozen else \
+        gyro = None if predicted is None or not decision.frozen else turned or \
             homography_motion(predicted, image_center(*segment.size))
         if gyro is not None and decision.reason in _LIMITS and \
                 agrees(estimate.motion, gyro, segment.size):
@@ -265,7 +265,8 @@ class Stabilizer:
             (*_path_step(segment, estimate, decision), decision)
         if source == StepSource.MEASURED and predicted is not None and self._config.imu.fusion \
                 and estimate.span == 1:
-            step, source = self._fused_step(segment, estimate, predicted, stamp) or (step, source)
+            step, source = self._fused_step(segment, estimate, predicted, turned, stamp) or \
+                (step, source)
         step = self._advance_path(segment, step, source,
                                   estimate.span if source == StepSource.MEASURED else 1)
         if source in (StepSource.MEASURED, StepSource.FUSED) and estimate.span == 1:
@@ -330,28 +331,38 @@ class Stabilizer:
         return step
 
     def _fused_step(self, segment: _Segment, estimate: MotionEstimate, predicted: np.ndarray,
-                    stamp: float) -> Optional[Tuple[Motion, str]]:
+                    turned: Motion, stamp: float) -> Optional[Tuple[Motion, str]]:
         """
         Fuse a measured frame's step with the gyro's; the bias learnt applies from now on.
 
         The fused step is the frame's kept step: :meth:`_advance_path` keeps it.
         """
-        center = image_center(*segment.size)
-        camera = (self._gyro_intrinsics(segment.size), self._gyro.camera_from_imu, center,
-                  segment.size)
+        camera = (self._gyro_intrinsics(segment.size), self._gyro.camera_from_imu,
+                  image_center(*segment.size), segment.size)
         fused = self._fusion.fuse(estimate, segment.estimator.matches, predicted,
-                                  stamp - segment.last_stamp,
-                                  homography_motion(predicted, center), camera)
-        self._gyro.bias = self._fusion.bias
+                                  stamp - segment.last_stamp, turned, camera)
+        if self._gyro.bias is not self._fusion.bias:
+            self._gyro.bias = self._fusion.bias
         return None if fused is None else (fused, StepSource.FUSED)
 
-    def _gyro_prediction(self, segment: _Segment, stamp: float) -> Optional[np.ndarray]:
-        """Return the gyro's ``cur_from_prev`` homography since the last frame, if it has one."""
+    def _gyro_prediction(self, segment: _Segment,
+                         stamp: float) -> Tuple[Optional[np.ndarray], Optional[Motion]]:
+        """
+        Return the gyro's ``cur_from_prev`` homography since the last frame, if it has one.
+
+        With fusion, its similarity over the image too (every measured frame fuses it). Both
+        are made before the frame's image work, in the caches the samples' hand-over warmed.
+
+        :return: the homography and the similarity, or None for what is not made
+        """
         intrinsics = self._gyro_intrinsics(segment.size)
         if intrinsics is None or segment.grey is None or not math.isfinite(segment.last_stamp):
-            return None
-        return self._gyro.image_homography(segment.last_stamp, stamp, intrinsics,
-                                           self._config.imu.max_gap)
+            return None, None
+        homography = self._gyro.image_homography(segment.last_stamp, stamp, intrinsics,
+                                                 self._config.imu.max_gap)
+        if homography is None or not self._config.imu.fusion:
+            return homography, None
+        return homography, homography_motion(homography, image_center(*segment.size))
 
     def _sync_gyro(self, segment: _Segment, stamp: float, motion: Motion) -> None:
         """Give the offset search a measured frame; use the offset it finds, when so set."""
