@@ -53,28 +53,31 @@ def homography_motion(homography: np.ndarray, center: Center) -> Motion:
     :return: the least-squares similarity
     """
     cx, cy = float(center[0]), float(center[1])
-    columns, rows, norm, mean_before = _grid(cx, cy)
+    columns, rows, mean_y, norm, mean_before = _grid(cx, cy)
     (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = np.asarray(homography).tolist()
     # Least squares in complex form about the centre: after - c = a (before - c) + b, so
     # ``a = Σ w after`` with the weights ``w = conj(before - mean) / Σ |before - mean|²``
     # (they sum to zero: no centre taken off), ``b = mean(after - c) - a mean(before - c)``.
-    # The grid's points map in floats, a column at a time: a row's terms are shared.
+    # A column's points map as ``(top + slope y) / (bottom + h21 y)``: its sums need only
+    # those of 1, y and y² over the denominators.
     sum_x = sum_y = real = imag = 0.0
     for x, dx in columns:
-        x_top, y_top, w_top = h00 * x + h02, h10 * x + h12, h20 * x + h22
-        across_x = across_y = down_x = down_y = 0.0
-        for y, dy in rows:
-            w = w_top + h21 * y
+        bottom = h20 * x + h22
+        s0 = s1 = s2 = 0.0
+        for y, squared in rows:
+            w = bottom + h21 * y
             w = 1.0 / w if abs(w) > _EPSILON else 0.0  # as cv2.perspectiveTransform
-            after_x, after_y = (x_top + h01 * y) * w, (y_top + h11 * y) * w
-            across_x += after_x
-            across_y += after_y
-            down_x += dy * after_x
-            down_y += dy * after_y
+            s0 += w
+            s1 += y * w
+            s2 += squared * w
+        x_top, y_top = h00 * x + h02, h10 * x + h12
+        # Σ after and Σ (y - mean) after over the column.
+        across_x, across_y = x_top * s0 + h01 * s1, y_top * s0 + h11 * s1
+        down, down_squared = s1 - mean_y * s0, s2 - mean_y * s1
         sum_x += across_x
         sum_y += across_y
-        real += dx * across_x + down_y
-        imag += dx * across_y - down_x
+        real += dx * across_x + y_top * down + h11 * down_squared
+        imag += dx * across_y - x_top * down - h01 * down_squared
     a = complex(real, imag) / norm
     count = _GRID * _GRID
     b = complex(sum_x / count - cx, sum_y / count - cy) - a * mean_before
@@ -87,12 +90,13 @@ _EPSILON = 2.220446049250313e-16
 
 @functools.lru_cache(maxsize=16)
 def _grid(cx: float, cy: float) -> Tuple[Tuple[Tuple[float, float], ...],
-                                         Tuple[Tuple[float, float], ...], float, complex]:
+                                         Tuple[Tuple[float, float], ...], float, float, complex]:
     """
     Return the fitting grid about a centre and the fit's constants.
 
-    :return: the grid's columns and rows, each a coordinate and its offset from the mean
-        (for the weights); ``Σ |before - mean|²`` over the grid; the mean of ``before - c``
+    :return: the grid's columns, each an ``x`` and its offset from the mean (for the weights);
+        its rows, each a ``y`` and its square; the mean ``y``; ``Σ |before - mean|²`` over the
+        grid; the mean of ``before - c``
     """
     xs = np.linspace(0.0, 2.0 * cx, _GRID)
     ys = np.linspace(0.0, 2.0 * cy, _GRID)
@@ -100,7 +104,7 @@ def _grid(cx: float, cy: float) -> Tuple[Tuple[Tuple[float, float], ...],
     offsets_x, offsets_y = xs - mean_x, ys - mean_y
     norm = _GRID * float(offsets_x @ offsets_x + offsets_y @ offsets_y)
     columns = tuple(zip(xs.tolist(), offsets_x.tolist()))
-    return columns, tuple(zip(ys.tolist(), offsets_y.tolist())), norm, \
+    return columns, tuple(zip(ys.tolist(), (ys * ys).tolist())), mean_y, norm, \
         complex(mean_x - cx, mean_y - cy)
 
 
