@@ -147,7 +147,6 @@ def scaled_homography(homography: np.ndarray, factor: float) -> np.ndarray:
     :param factor: the scaled images' size over the full ones'
     :return: a new 3x3 homography
     """
-    scaled = homography.copy()
-    scaled[:2, 2] *= factor
-    scaled[2, :2] /= factor
-    return scaled
+    (h00, h01, h02), (h10, h11, h12), (h20, h21, h22) = np.asarray(homography).tolist()
+    return np.array(((h00, h01, h02 * factor), (h10, h11, h12 * factor),
+                     (h20 / factor, h21 / factor, h22)))

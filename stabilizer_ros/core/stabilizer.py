@@ -251,12 +251,12 @@ class Stabilizer:
         outputs = self._break_segment_if_needed(image, stamp)
         start = time.perf_counter()
         segment = self._segment
-        predicted, turned = self._gyro_prediction(segment, stamp)
+        predicted, predicted_motion = self._gyro_prediction(segment, stamp)
         grey = to_estimation_grey(image, self._config.estimation.scale)
         prepared = time.perf_counter()
         estimate, difference = self._measure(segment, grey, predicted)
         decision = segment.detector.decide(estimate, stamp, difference)
-        gyro = None if predicted is None or not decision.frozen else turned or \
+        gyro = None if predicted is None or not decision.frozen else predicted_motion or \
             homography_motion(predicted, image_center(*segment.size))
         if gyro is not None and decision.reason in _LIMITS and \
                 agrees(estimate.motion, gyro, segment.size):
@@ -265,8 +265,8 @@ class Stabilizer:
             (*_path_step(segment, estimate, decision), decision)
         if source == StepSource.MEASURED and predicted is not None and self._config.imu.fusion \
                 and estimate.span == 1:
-            step, source = self._fused_step(segment, estimate, predicted, turned, stamp) or \
-                (step, source)
+            step, source = self._fused_step(segment, estimate, predicted, predicted_motion,
+                                            stamp) or (step, source)
         step = self._advance_path(segment, step, source,
                                   estimate.span if source == StepSource.MEASURED else 1)
         if source in (StepSource.MEASURED, StepSource.FUSED) and estimate.span == 1:
@@ -331,7 +331,7 @@ class Stabilizer:
         return step
 
     def _fused_step(self, segment: _Segment, estimate: MotionEstimate, predicted: np.ndarray,
-                    turned: Motion, stamp: float) -> Optional[Tuple[Motion, str]]:
+                    predicted_motion: Motion, stamp: float) -> Optional[Tuple[Motion, str]]:
         """
         Fuse a measured frame's step with the gyro's; the bias learnt applies from now on.
 
@@ -340,7 +340,7 @@ class Stabilizer:
         camera = (self._gyro_intrinsics(segment.size), self._gyro.camera_from_imu,
                   image_center(*segment.size), segment.size)
         fused = self._fusion.fuse(estimate, segment.estimator.matches, predicted,
-                                  stamp - segment.last_stamp, turned, camera)
+                                  stamp - segment.last_stamp, predicted_motion, camera)
         if self._gyro.bias is not self._fusion.bias:
             self._gyro.bias = self._fusion.bias
         return None if fused is None else (fused, StepSource.FUSED)
