@@ -9,6 +9,8 @@ from typing import Callable, Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from .config import IntentionConfig
+from .geometry import Motion
+from .path import relative_paths
 
 
 def intention_at(paths: np.ndarray, position: int, config: IntentionConfig) -> np.ndarray:
@@ -43,6 +45,43 @@ def intention_at(paths: np.ndarray, position: int, config: IntentionConfig) -> n
         return mean_value
     slope = (weights * (offsets - mean_offset)) @ (window - mean_value) / spread
     return mean_value - slope * mean_offset
+
+
+# The intention output before a frame that the crop-aware smoothing continues from.
+PAST_FRAMES = 2
+
+
+def window_size(config: IntentionConfig) -> int:
+    """
+    Return how many frames' steps the stabilizer holds: the window, and the output past.
+
+    :param config: the intention configuration
+    :return: ``max(window_before, PAST_FRAMES) + window_after + 1``
+    """
+    return max(config.window_before, PAST_FRAMES) + config.window_after + 1
+
+
+def paper_corrections(steps: Sequence[Motion], config: IntentionConfig) -> List[Motion]:
+    """
+    Return the wanted correction of every frame of a finished segment under the paper's filter.
+
+    This is what a :class:`Stabilizer` with ``filter`` ``moving_average`` or ``gaussian``
+    computes before the crop clamps it, from the same window of steps, so a path measured
+    once can be filtered again with another window (``stabilizer_sweep``) to the same bits.
+
+    :param steps: each frame's ``step`` (``cur_from_prev``), the segment's first one first
+    :param config: the window and its weights
+    :return: one ``stabilized_from_raw`` motion per frame
+    """
+    log_a = np.array([complex(math.log(step.scale), step.theta) for step in steps])
+    b = np.array([complex(step.tx, step.ty) for step in steps])
+    corrections = []
+    for index in range(len(steps)):
+        last = min(len(steps), index + config.window_after + 1)
+        first = max(0, last - window_size(config))
+        paths = relative_paths(log_a[first:last], b[first:last], index - first)
+        corrections.append(Motion.from_vector(intention_at(paths, index - first, config)))
+    return corrections
 
 
 def _weights(offsets: np.ndarray, config: IntentionConfig) -> np.ndarray:

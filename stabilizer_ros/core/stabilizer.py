@@ -11,7 +11,7 @@ import numpy as np
 
 from .camera_motion import agrees, focal_intrinsics, homography_motion, moved_with_camera
 from .compensation import Compensator
-from .config import IntentionConfig, StabilizerConfig
+from .config import StabilizerConfig
 from .estimation import (check_available, EstimateStatus, FIRST_FRAME, make_estimator,
                          MotionEstimate, REPEATED, to_estimation_grey)
 from .frame import SegmentBreak, StabilizedFrame, StepSource
@@ -21,8 +21,8 @@ from .geometry import IDENTITY, image_center, Motion
 from .gyro import camera_from_imu, Gyro
 from .gyro_fusion import FusionStatus, GyroFusion, tracked_moving
 from .gyro_sync import OffsetSync, SyncReport
-from .intention import CropAwareIntention, intention_at
-from .path import relative_paths, StepWindow
+from .intention import CropAwareIntention, intention_at, PAST_FRAMES, window_size
+from .path import StepWindow
 
 STAGES = ('prepare', 'estimate', 'filter', 'warp')
 # The reported path and intention start again from the identity every this many frames.
@@ -68,7 +68,7 @@ class _Segment:
         self.steps = StepWindow(window_size(intention))
         # The last corrections output: ``(log_scale, theta, tx, ty)``, then ``scale e^(i theta)``
         # as its real and imaginary parts.
-        self.corrections: Deque[Tuple[float, ...]] = deque(maxlen=_PAST)
+        self.corrections: Deque[Tuple[float, ...]] = deque(maxlen=PAST_FRAMES)
         self.repeating = False  # whether the last frame output repeated the one before
         self.kept_steps: Deque[np.ndarray] = deque(maxlen=PREDICTION_STEPS)
         self.gap = 0  # how many frames in a row, up to the last, were predicted
@@ -79,42 +79,6 @@ class _Segment:
         self.grey: Optional[np.ndarray] = None
         self.last_image: Optional[np.ndarray] = None
         self.last_stamp = -math.inf
-
-
-_PAST = 2
-
-
-def window_size(config: IntentionConfig) -> int:
-    """
-    Return how many frames' steps the stabilizer holds: the window, and the output past.
-
-    :param config: the intention configuration
-    :return: ``max(window_before, 2) + window_after + 1``
-    """
-    return max(config.window_before, _PAST) + config.window_after + 1
-
-
-def paper_corrections(steps: Sequence[Motion], config: IntentionConfig) -> List[Motion]:
-    """
-    Return the wanted correction of every frame of a finished segment under the paper's filter.
-
-    This is what a :class:`Stabilizer` with ``filter`` ``moving_average`` or ``gaussian``
-    computes before the crop clamps it, from the same window of steps, so a path measured
-    once can be filtered again with another window (``stabilizer_sweep``) to the same bits.
-
-    :param steps: each frame's ``step`` (``cur_from_prev``), the segment's first one first
-    :param config: the window and its weights
-    :return: one ``stabilized_from_raw`` motion per frame
-    """
-    log_a = np.array([complex(math.log(step.scale), step.theta) for step in steps])
-    b = np.array([complex(step.tx, step.ty) for step in steps])
-    corrections = []
-    for index in range(len(steps)):
-        last = min(len(steps), index + config.window_after + 1)
-        first = max(0, last - window_size(config))
-        paths = relative_paths(log_a[first:last], b[first:last], index - first)
-        corrections.append(Motion.from_vector(intention_at(paths, index - first, config)))
-    return corrections
 
 
 class Stabilizer:
@@ -489,14 +453,14 @@ def _past(segment: _Segment, paths: np.ndarray, position: int) -> np.ndarray:
     before it (at the start of a stream: the frame itself, unmoved).
     """
     corrections = segment.corrections
-    known = min(_PAST, position)
+    known = min(PAST_FRAMES, position)
     past = paths[position - known:position].tolist() or [[0.0, 0.0, 0.0, 0.0]]
     for back in range(1, min(known, len(corrections)) + 1):
         log_scale, theta, tx, ty = past[-back]
         log_a, theta_a, tx_a, ty_a, real_a, imag_a = corrections[-back]
         past[-back] = [log_scale + log_a, theta + theta_a, real_a * tx - imag_a * ty + tx_a,
                        real_a * ty + imag_a * tx + ty_a]
-    return np.array([past[0]] * (_PAST - len(past)) + past)
+    return np.array([past[0]] * (PAST_FRAMES - len(past)) + past)
 
 
 def _check_input(image: np.ndarray, stamp: float) -> None:

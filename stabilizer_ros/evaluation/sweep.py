@@ -14,7 +14,7 @@ The motion is measured once: the measured steps (and each freeze decision) do no
 the window (but for a gap of two or three failed frames at N under 3: the stabilizer with that
 N interpolates only the frames of it that it still holds). Per N only the intention is
 filtered again and the frames warped again, with the core's own filter
-(:func:`~stabilizer_ros.core.stabilizer.paper_corrections`) and compensator, which gives
+(:func:`~stabilizer_ros.core.intention.paper_corrections`) and compensator, which gives
 exactly what a :class:`~stabilizer_ros.core.Stabilizer` with that window and the paper's filter
 outputs (a ``crop_aware`` configuration is swept with ``moving_average``), but for the frames
 it output while a failed frame's prediction stood, before the frame after that one came and
@@ -36,7 +36,7 @@ from .video_io import load_video
 from ..cli import check_paths, input_problem, INTERRUPTED, size_type, ToolError
 from ..core import Motion, Stabilizer, StabilizerConfig
 from ..core.compensation import Compensator
-from ..core.stabilizer import paper_corrections
+from ..core.intention import paper_corrections
 
 PAPER_FILTERS = ('moving_average', 'gaussian')
 
