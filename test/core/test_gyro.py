@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 from stabilizer_ros.core import image_center, Stabilizer, StabilizerConfig
-from stabilizer_ros.core.camera_motion import focal_intrinsics, homography_motion, rotation_motion
+from stabilizer_ros.core.camera_motion import (focal_intrinsics, homography_motion,
+                                               rotation_about, rotation_motion)
 from stabilizer_ros.core.config import ImuConfig
 from stabilizer_ros.core.gyro import camera_from_imu, Gyro, OPTICAL_FROM_FLU
 from stabilizer_ros.evaluation.gyro_flight import ImuNoise, RotationFlight, Stretch
@@ -59,6 +60,20 @@ def test_bad_samples_and_gaps_are_refused():
     assert gyro.rotation(0.15, 0.3) is None
     with pytest.raises(ValueError, match='rotation'):
         Gyro(np.diag([1.0, 1.0, -1.0]))
+
+
+def test_every_non_finite_part_of_a_sample_is_refused_and_any_form_of_rate_is_taken():
+    """A nan or infinite stamp or component drops the sample; arrays and numpy floats count."""
+    gyro = Gyro(np.eye(3))
+    assert gyro.add(0.0, (0.0, 0.0, 0.0))
+    for stamp, rate in ((math.nan, (0.0, 0.0, 0.0)), (math.inf, (0.0, 0.0, 0.0)),
+                        (0.01, (math.inf, 0.0, 0.0)), (0.01, (0.0, -math.inf, 0.0)),
+                        (0.01, (0.0, 0.0, math.nan)), (0.01, np.array([0.0, math.inf, 0.0]))):
+        assert not gyro.add(stamp, rate)
+    assert gyro.add(np.float64(0.01), np.array([[0.0], [0.0], [0.5]]))
+    assert gyro.add(0.02, (np.float64(0.0), 0, 0.5)) and gyro.add(0.03, [0.0, 0.0, 0.5])
+    turned = gyro.rotation(0.01, 0.03)
+    np.testing.assert_allclose(turned, rotation_about(2, 0.01), atol=1e-12)
 
 
 def test_default_mount_is_a_forward_camera_on_an_flu_body():
