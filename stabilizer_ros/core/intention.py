@@ -65,9 +65,10 @@ def paper_corrections(steps: Sequence[Motion], config: IntentionConfig) -> List[
     """
     Return the wanted correction of every frame of a finished segment under the paper's filter.
 
-    This is what a :class:`Stabilizer` with ``filter`` ``moving_average`` or ``gaussian``
-    computes before the crop clamps it, from the same window of steps, so a path measured
-    once can be filtered again with another window (``stabilizer_sweep``) to the same bits.
+    This is what a :class:`.stabilizer.Stabilizer` with ``filter`` ``moving_average`` or
+    ``gaussian`` computes before the crop clamps it, from the same window of steps, so a path
+    measured once can be filtered again with another window (``stabilizer_sweep``) to the same
+    bits.
 
     :param steps: each frame's ``step`` (``cur_from_prev``), the segment's first one first
     :param config: the window and its weights
