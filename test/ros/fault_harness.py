@@ -42,8 +42,9 @@ FLUSH_TIMEOUT = 0.5
 # node (at its defaults) holds window_after and queues queue_size: with at most this many out
 # before a burst of LONGEST_BURST, a node slower than the camera on a loaded machine still drops
 # none. A node that keeps up never makes the camera wait.
-LONGEST_BURST = 30  # fault_scenarios.bursts
-IN_FLIGHT = (Settings().node.queue_size + Settings().core.intention.window_after
+LONGEST_BURST = 30  # frames, the longest burst a scenario sends (fault_scenarios.bursts)
+_DEFAULTS = Settings()
+IN_FLIGHT = (_DEFAULTS.node.queue_size + _DEFAULTS.core.intention.window_after
              - LONGEST_BURST - 2)
 ROOM_SECONDS = 2.0  # the longest a frame waits for room (frames lost to a node restart never come)
 STALL_SECONDS = 4 * FLUSH_TIMEOUT

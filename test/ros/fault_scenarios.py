@@ -10,8 +10,8 @@ them into one stream.
 from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import cv2
-from fault_harness import (Bad, DriverRestart, FROZEN, Good, Item, KEPT, NodeRestart,
-                           NOMINAL_FPS, Stall)
+from fault_harness import (Bad, DriverRestart, FROZEN, Good, Item, KEPT, LONGEST_BURST,
+                           NodeRestart, NOMINAL_FPS, Stall)
 import numpy as np
 from rostools import image_message
 from sensor_msgs.msg import Image
@@ -57,9 +57,10 @@ def drops(base: float) -> List[Item]:
 
 
 def bursts(base: float) -> List[Item]:
-    """Return a stream with bursts of 30 and 20 frames at 10x the rate (under queue_size)."""
+    """Return bursts of LONGEST_BURST (30) and 20 frames at 10x the rate (under queue_size)."""
     shaky = sequence(150, 24)
-    return [Good(good.render, good.stamp, truth=KEPT, burst=30 <= i < 60 or 100 <= i < 120)
+    return [Good(good.render, good.stamp, truth=KEPT,
+                 burst=30 <= i < 30 + LONGEST_BURST or 100 <= i < 120)
             for i, good in enumerate(frames_of(shaky, base))]
 
 
