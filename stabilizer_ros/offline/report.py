@@ -6,6 +6,7 @@ from typing import Any, Dict, List, Optional
 from .plots import write_plot
 from ..cli import json_text
 from ..evaluation.jolts import JOLT_EXCESS
+from ..evaluation.paper_metrics import ESTIMATE_HALF_WINDOW
 
 
 def summary_lines(report: Dict[str, Any]) -> List[str]:
@@ -29,8 +30,8 @@ def summary_lines(report: Dict[str, Any]) -> List[str]:
         (f' ({rejected})' if rejected else ''),
         f'ITF before / after     {show(report["itf_before"], " dB")} / '
         f'{show(report["itf_after"], " dB")}',
-        f'residual jitter        {show(report["residual_jitter"])} (of the measured path\'s, '
-        'around the intention: what the crop let through)',
+        f'estimated J            {show(report["estimated_attenuation"])} (output over input '
+        f'jitter around a {2 * ESTIMATE_HALF_WINDOW + 1}-frame mean of the steps)',
         f'jolts                  {report["jolts"]} (output frame steps over the input\'s by '
         f'more than {JOLT_EXCESS:g} px)',
         f'processing             {show(report["fps"])} frames/s (core, median)',

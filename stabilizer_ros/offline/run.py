@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -19,8 +19,9 @@ from .report import summary_lines, write_outputs
 from ..bridge.settings import load_params_file, Settings
 from ..cli import first_line, json_ready, ToolError
 from ..core import Motion, StabilizedFrame, Stabilizer, StabilizerConfig
+from ..core.estimation import EstimateStatus
 from ..evaluation.jolts import jolt_count, StepMeter
-from ..evaluation.paper_metrics import ItfMeter, jitter, PARAMETERS
+from ..evaluation.paper_metrics import estimated_attenuation, ItfMeter, PARAMETERS
 
 
 class OfflineRun:
@@ -39,7 +40,8 @@ class OfflineRun:
         self.steps_after = StepMeter()
         self.per_frame: List[Dict[str, Any]] = []
         self.seconds: List[float] = []
-        self._frames = []
+        # Per segment (one frame size), each frame's step, correction and whether it counts.
+        self._segments: List[List[Tuple[Motion, Motion, bool]]] = []
 
     @property
     def intrinsics(self) -> Optional[np.ndarray]:
@@ -89,8 +91,9 @@ class OfflineRun:
         for frame in frames:
             self.itf_after.add(frame.image)
             self.steps_after.add(frame.image)
-            self._frames.append((frame.index, frame.freeze.frozen, frame.path, frame.intention,
-                                 frame.path.then(frame.correction)))
+            if frame.estimate.status == EstimateStatus.FIRST_FRAME or not self._segments:
+                self._segments.append([])
+            self._segments[-1].append((frame.step, frame.correction, not frame.freeze.frozen))
             self.per_frame.append(_frame_record(frame))
         return frames
 
@@ -109,7 +112,7 @@ class OfflineRun:
             'frames': len(self.per_frame),
             'itf_before': _number(self.itf_before.value),
             'itf_after': _number(self.itf_after.value),
-            'residual_jitter': _number(self._residual_jitter()),
+            'estimated_attenuation': _number(estimated_attenuation(self._segments)),
             'jolts': jolt_count(self.steps_before.steps, self.steps_after.steps),
             'fps': _number(1.0 / median if median > 0 else math.nan),
             'frozen': frozen,
@@ -119,22 +122,6 @@ class OfflineRun:
             'interrupted': interrupted,
             'per_frame': self.per_frame,
         }
-
-    def _residual_jitter(self) -> float:
-        """
-        Jitter of the stabilized path over that of the measured one, both against the intention.
-
-        Without ground truth the intention is the optimal path: the stabilized path equals it
-        where no clamp applied, so the figure shows how much jitter the borders let through.
-        """
-        kept = [position for position, item in enumerate(self._frames) if not item[1]]
-        if len(kept) < 3:
-            return math.nan
-        paths = [item[2] for item in self._frames]
-        intentions = [item[3] for item in self._frames]
-        stabilized = [item[4] for item in self._frames]
-        before = jitter(paths, intentions, kept)
-        return jitter(stabilized, intentions, kept) / before if before > 0 else math.nan
 
 
 def _frame_record(frame: StabilizedFrame) -> Dict[str, Any]:

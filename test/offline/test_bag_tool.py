@@ -150,7 +150,7 @@ def test_command_line_writes_report_plot_and_video(tmp_path, sequence):
                           str(tmp_path / 'p.png'), '--video', str(tmp_path / 'v.mkv')])
     assert code == 0
     report = json.loads((tmp_path / 'r.json').read_text())
-    for key in ('frames', 'itf_before', 'itf_after', 'residual_jitter', 'fps', 'frozen',
+    for key in ('frames', 'itf_before', 'itf_after', 'estimated_attenuation', 'fps', 'frozen',
                 'per_frame'):
         assert key in report
     assert report['frames'] == FRAMES and len(report['per_frame']) == FRAMES

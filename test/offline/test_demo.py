@@ -21,7 +21,7 @@ def test_demo_runs_and_prints_the_summary(capsys, tmp_path):
     assert '320x240' in out and '60 frames' in out
     assert 'ITF before / after' in out
     assert out.count('jitter attenuation') == 1, 'only the figure against the truth'
-    assert 'residual jitter' in out
+    assert 'estimated J' in out
     assert 'frames stabilized      60' in out
     assert 'all and only the injected ones' in out
     for name in ('flight_bag', 'stabilized_bag', 'report.json', 'trajectory.png',

@@ -62,7 +62,7 @@ def test_bag_tool_gives_the_video_tool_figures(tmp_path):
     write_ros2_bag(tmp_path / 'clip', frames)
     from_bag = bag_tool.stabilize_bag(tmp_path / 'clip', tmp_path / 'out', progress_stream=QUIET)
     from_video = stabilize('0.mkv', tmp_path)
-    for key in ('frames', 'itf_before', 'itf_after', 'residual_jitter', 'frozen_by_reason'):
+    for key in ('frames', 'itf_before', 'itf_after', 'estimated_attenuation', 'frozen_by_reason'):
         assert from_bag[key] == from_video[key]
     assert [f['index'] for f in from_bag['frozen']] == [f['index'] for f in from_video['frozen']]
 
