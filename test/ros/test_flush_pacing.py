@@ -6,16 +6,20 @@ of 10 that ``ros2 bag record`` and most nodes subscribe with; the node paces the
 stream's frame period, so such a subscriber loses none of them.
 """
 
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
 import time
 from typing import Any, List, Tuple
 
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rostools import image_message, RosHarness, wait_until
+from rostools import image_message, private_domain_id, RosHarness, wait_until
 from sensor_msgs.msg import Image
-from stabilizer_ros.bridge import conversions
 from stabilizer_ros.evaluation.synthetic import ShakySequence
 from stabilizer_ros.ros.node import StabilizerNode
 
@@ -31,20 +35,39 @@ QUEUE_SIZE = 8 * FRAMES
 
 @pytest.fixture
 def harness():
-    """Give the test its own context on a private domain."""
-    ros = RosHarness()
+    """Give the test its own context on the private domain the subscriber's process joins."""
+    ros = RosHarness(private_domain_id())
     yield ros
     ros.close()
 
 
-def depth_10_subscriber(harness: RosHarness) -> List[float]:
-    """Subscribe ``stabilized/image_raw`` as ``ros2 bag record`` does; return the stamps."""
+@pytest.fixture
+def depth_10_subscriber(harness: RosHarness):
+    """
+    Subscribe ``stabilized/image_raw`` as ``ros2 bag record`` does; give the stamps received.
+
+    The subscriber is a process of its own, as the recorder is: in this one it would share the
+    interpreter with the node under test, and wait for it.
+    """
     stamps: List[float] = []
-    harness.peer.create_subscription(
-        Image, 'stabilized/image_raw',
-        lambda msg: stamps.append(conversions.stamp_seconds(msg.header.stamp)),
-        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
-    return stamps
+    env = dict(os.environ, ROS_DOMAIN_ID=str(private_domain_id()))
+    recorder = subprocess.Popen(
+        [sys.executable, str(Path(__file__).parents[1] / 'keep_last_recorder.py'),
+         f'{harness.namespace}/stabilized/image_raw', '10'],
+        env=env, stdout=subprocess.PIPE, text=True)
+    assert recorder.stdout.readline().strip() == 'ready'
+
+    def read() -> None:
+        for line in recorder.stdout:
+            seconds, nanoseconds = map(int, line.split())
+            stamps.append(seconds + nanoseconds * 1e-9)
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    yield stamps
+    recorder.send_signal(signal.SIGINT)
+    recorder.wait(timeout=20.0)
+    reader.join(timeout=5.0)
 
 
 def play(publisher: Any, frames: List[Tuple[np.ndarray, float]]) -> None:
@@ -77,9 +100,9 @@ def connected(harness: RosHarness, flush_timeout: float) -> Tuple[StabilizerNode
 
 
 @pytest.mark.slow
-def test_a_depth_10_subscriber_gets_every_flushed_frame(harness):
+def test_a_depth_10_subscriber_gets_every_flushed_frame(harness, depth_10_subscriber):
     """Twenty bursts, each flushed by a silence longer than flush_timeout: all 300 arrive."""
-    received = depth_10_subscriber(harness)
+    received = depth_10_subscriber
     node, publisher = connected(harness, FLUSH_TIMEOUT)
     frames = list(ShakySequence(WIDTH, HEIGHT, BURSTS * FRAMES, fps=FPS, seed=13))
     for burst in range(BURSTS):
@@ -91,9 +114,9 @@ def test_a_depth_10_subscriber_gets_every_flushed_frame(harness):
 
 
 @pytest.mark.slow
-def test_flushes_while_streaming_and_at_shutdown_are_paced_too(harness):
+def test_flushes_while_streaming_and_at_shutdown_are_paced_too(harness, depth_10_subscriber):
     """Stamps going back, a window change, then close(): a depth-10 subscriber gets them all."""
-    received = depth_10_subscriber(harness)
+    received = depth_10_subscriber
     node, publisher = connected(harness, flush_timeout=30.0)
     shaky = list(ShakySequence(WIDTH, HEIGHT, 8 * FRAMES, fps=FPS, seed=14))
     blocks = [[(image, stamp + 100.0 - block) for image, stamp in
