@@ -15,8 +15,7 @@ The paper's metrics (equation numbers are the paper's), with their units.
 The standard metrics of the literature are in :mod:`.standard_metrics`, jolts in :mod:`.jolts`.
 """
 
-import math
-from typing import Dict, Iterable, List, Optional, Sequence, Tuple
+from typing import Dict, Iterable, List, Optional, Sequence
 
 import numpy as np
 
@@ -140,49 +139,6 @@ def step_jitter(derived: Sequence[Motion], optimal: Sequence[Motion]) -> float:
     """
     changes = np.array([(d.tx - o.tx, d.ty - o.ty) for d, o in zip(derived, optimal)])
     return float(np.sqrt(np.mean(np.sum(changes ** 2, axis=1))))
-
-
-# Frames each side of the low-pass that :func:`estimated_attenuation` judges against: the
-# paper's window, whatever the run's.
-ESTIMATE_HALF_WINDOW = 11
-
-
-def estimated_attenuation(segments: Iterable[Sequence[Tuple[Motion, Motion, bool]]]) -> float:
-    """
-    Return J_stabilized / J_original without ground truth, around a low-pass of the steps.
-
-    Each segment is a stream part of one frame size, its first frame first; each frame gives
-    its measured ``step`` (``cur_from_prev``), its ``correction`` (``stabilized_from_raw``)
-    and whether it counts (a frozen frame does not). The optimal step of a frame is the mean
-    measured step over :data:`ESTIMATE_HALF_WINDOW` frames each side (cut at the segment's
-    ends; the first frame has no step). The output's step is the correction of the frame
-    after its step after the undone correction of the frame before, and the jitter of either
-    stream is, as in :func:`step_jitter`, the RMS of its steps' translation less the optimal
-    one, over the frames that count with the frame before them. The paper's filter would
-    output that very low-pass, so under it the figure is what the border clamp let through.
-
-    :param segments: per segment, one ``(step, correction, counts)`` per frame
-    :return: the ratio (NaN with fewer than two frames that count)
-    """
-    after, before = [], []
-    for segment in segments:
-        steps = np.array([(step.tx, step.ty) for step, _, _ in segment[1:]])
-        if not len(steps):
-            continue
-        sums = np.vstack(((0.0, 0.0), np.cumsum(steps, axis=0)))
-        for row, ((step, correction, counts), (_, previous, counted)) in enumerate(
-                zip(segment[1:], segment), start=1):
-            if not (counts and counted):
-                continue
-            first = max(0, row - 1 - ESTIMATE_HALF_WINDOW)
-            last = min(len(steps), row + ESTIMATE_HALF_WINDOW)
-            optimal = (sums[last] - sums[first]) / (last - first)
-            shown = previous.inverse().then(step).then(correction)
-            after.append((shown.tx - optimal[0], shown.ty - optimal[1]))
-            before.append((step.tx - optimal[0], step.ty - optimal[1]))
-    if len(before) < 2:
-        return math.nan
-    return float(np.sqrt(np.sum(np.square(after)) / np.sum(np.square(before))))
 
 
 def rmse(estimated: Sequence[float], truth: Sequence[float]) -> float:

@@ -5,8 +5,8 @@ from typing import Any, Dict, List, Optional
 
 from .plots import write_plot
 from ..cli import json_text
+from ..core.jitter import ESTIMATE_HALF_WINDOW
 from ..evaluation.jolts import JOLT_EXCESS
-from ..evaluation.paper_metrics import ESTIMATE_HALF_WINDOW
 
 
 def summary_lines(report: Dict[str, Any]) -> List[str]:

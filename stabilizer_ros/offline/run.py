@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 import sys
 import time
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 
@@ -19,9 +19,9 @@ from .report import summary_lines, write_outputs
 from ..bridge.settings import load_params_file, Settings
 from ..cli import first_line, json_ready, ToolError
 from ..core import Motion, StabilizedFrame, Stabilizer, StabilizerConfig
-from ..core.estimation import EstimateStatus
+from ..core.jitter import JitterEstimate
 from ..evaluation.jolts import jolt_count, StepMeter
-from ..evaluation.paper_metrics import estimated_attenuation, ItfMeter, PARAMETERS
+from ..evaluation.paper_metrics import ItfMeter, PARAMETERS
 
 
 class OfflineRun:
@@ -40,8 +40,7 @@ class OfflineRun:
         self.steps_after = StepMeter()
         self.per_frame: List[Dict[str, Any]] = []
         self.seconds: List[float] = []
-        # Per segment (one frame size), each frame's step, correction and whether it counts.
-        self._segments: List[List[Tuple[Motion, Motion, bool]]] = []
+        self.jitter = JitterEstimate()
 
     @property
     def intrinsics(self) -> Optional[np.ndarray]:
@@ -91,9 +90,7 @@ class OfflineRun:
         for frame in frames:
             self.itf_after.add(frame.image)
             self.steps_after.add(frame.image)
-            if frame.estimate.status == EstimateStatus.FIRST_FRAME or not self._segments:
-                self._segments.append([])
-            self._segments[-1].append((frame.step, frame.correction, not frame.freeze.frozen))
+            self.jitter.add_frame(frame)
             self.per_frame.append(_frame_record(frame))
         return frames
 
@@ -112,7 +109,7 @@ class OfflineRun:
             'frames': len(self.per_frame),
             'itf_before': _number(self.itf_before.value),
             'itf_after': _number(self.itf_after.value),
-            'estimated_attenuation': _number(estimated_attenuation(self._segments)),
+            'estimated_attenuation': _number(self.jitter.value),
             'jolts': jolt_count(self.steps_before.steps, self.steps_after.steps),
             'fps': _number(1.0 / median if median > 0 else math.nan),
             'frozen': frozen,

@@ -15,9 +15,11 @@ import numpy as np
 from ..bridge.settings import Settings
 from ..core.gyro_fusion import FusionStatus
 from ..core.gyro_sync import SyncReport
+from ..core.jitter import JitterEstimate
 
 _LOG_INTERVAL = 5.0  # seconds between repeats of one kind of warning
 _TIMING_SAMPLES = 300
+JITTER_FRAMES = 300  # frames the diagnostics' estimated J is taken over: 10 s at 30 fps
 
 
 class RateLimitedLog:
@@ -70,6 +72,8 @@ class Intake:
         # The core's gyro bias and agreement with vision, as of the last frame.
         self.gyro_fusion: Optional[FusionStatus] = None
         self.segment_breaks: Dict[str, int] = {}
+        # The estimated J of the frames published, over the last JITTER_FRAMES scored.
+        self.jitter = JitterEstimate(JITTER_FRAMES)
         self.processing: Deque[float] = deque(maxlen=_TIMING_SAMPLES)
         self.reported = (0, 0, time.monotonic())
 
@@ -125,6 +129,7 @@ class Intake:
                 'compression_failed': str(self.compression_failed),
                 'imu_samples': str(self.imu_in), 'imu_refused': str(self.imu_refused),
                 'frames_gyro': str(self.frames_gyro),
+                'jitter_estimate': f'{self.jitter.recent:.3f}',
             }
             values.update({f'imu_{key}': _diagnostic_text(value)
                            for key, value in self.gyro_sync.figures().items()})

@@ -394,6 +394,7 @@ class StabilizerNode(Node):
             self._intake.frames_out += 1
             self._intake.frozen = item.frozen_total
             self._intake.frames_gyro += item.frame.step_source == StepSource.GYRO
+            self._intake.jitter.add_frame(item.frame)
             mismatched = self._cameras.mismatched
             camera = self._cameras.for_frame(item.frame.stamp, *_size(item.frame.image))
             if self._cameras.mismatched > mismatched:

@@ -108,45 +108,6 @@ def test_jitter_counts_only_pairs_of_counted_frames():
         math.sqrt((1.0 + 4.0 + 1.0) / 3.0))
 
 
-def _pan_with_alternation(frames: int, corrected: float) -> list:
-    """Return a 3 px/frame pan's steps, alternating by 1 px, and corrections that scale it."""
-    steps = [Motion()] + [Motion(tx=3.0 + (-1.0) ** k) for k in range(1, frames)]
-    # The correction moves the shown step by c_k - c_(k-1): (corrected - 1) times the jitter.
-    corrections, total = [Motion()], 0.0
-    for k in range(1, frames):
-        total += (corrected - 1.0) * (-1.0) ** k
-        corrections.append(Motion(tx=total))
-    return [(step, correction, True) for step, correction in zip(steps, corrections)]
-
-
-@pytest.mark.parametrize('corrected, expected', [(1.0, 1.0), (0.0, 1 / 24), (2.0, 47 / 24)])
-def test_estimated_attenuation_of_an_alternating_pan(corrected, expected):
-    """
-    Around the 23-frame mean of the steps, the jitter shown over the jitter measured.
-
-    Of the 23 steps around a frame, 12 alternate the other way, so their mean is 1/23 px
-    against the frame's own: measured, each step is 24/23 px off it; removed, 1/23; doubled,
-    47/23. Untouched, the ratio is 1 exactly.
-    """
-    ratio = paper_metrics.estimated_attenuation([_pan_with_alternation(2000, corrected)])
-    assert ratio == pytest.approx(expected, rel=0.01)
-
-
-def test_estimated_attenuation_leaves_out_frozen_frames_and_segment_starts():
-    """A frozen frame's step, or the first frame of a new segment, does not count."""
-    calm = _pan_with_alternation(400, 0.0)
-    jump = Motion(tx=500.0)
-    frozen = calm[:200] + [(calm[200][0], jump, False)] + [
-        (step, correction.then(jump), counts) for step, correction, counts in calm[201:]]
-    assert paper_metrics.estimated_attenuation([frozen]) == pytest.approx(
-        paper_metrics.estimated_attenuation([calm]), rel=0.05)
-    restarted = [(Motion(tx=-900.0) if k == 0 else step, correction.then(jump), counts)
-                 for k, (step, correction, counts) in enumerate(calm)]
-    assert paper_metrics.estimated_attenuation([calm, restarted]) == pytest.approx(
-        paper_metrics.estimated_attenuation([calm]), rel=0.01)
-    assert math.isnan(paper_metrics.estimated_attenuation([calm[:2], [calm[0]]]))
-
-
 def test_rmse_hand_case():
     """RMSE of a hand case."""
     assert paper_metrics.rmse([1.0, 2.0, 3.0], [1.0, 2.0, 5.0]) == pytest.approx(

@@ -16,7 +16,9 @@ from stabilizer_ros.bench.processes import package_file
 from stabilizer_ros.bridge import conversions
 from stabilizer_ros.bridge.settings import all_specs, load_params_file, Settings
 from stabilizer_ros.core import Motion, Stabilizer, StabilizerConfig
+from stabilizer_ros.core.jitter import JitterEstimate
 from stabilizer_ros.evaluation.synthetic import FreezeBurst, ShakySequence
+from stabilizer_ros.ros.intake import JITTER_FRAMES
 from stabilizer_ros.ros.node import StabilizerNode
 import yaml
 
@@ -64,11 +66,16 @@ def sequence():
 
 @pytest.mark.slow
 def test_stream_matches_core(harness, sequence):
-    """Every frame comes out once, in order, stamped as its source, identical to the core."""
+    """
+    Every frame comes out once, in order, stamped as its source, identical to the core.
+
+    ``/diagnostics`` gives the estimated J of what came out, as an offline run reads it.
+    """
     node = start_node(harness, flush_timeout=0.3)
     images = harness.record(Image, 'stabilized/image_raw')
     intentions = harness.record(TransformStamped, 'stabilizer/motion_intention')
     freezes = harness.record(DiagnosticArray, 'stabilizer/freeze')
+    everyone = harness.record(DiagnosticArray, '/diagnostics')
     publisher = connect(harness, node)
     for image, stamp in sequence:
         publisher.publish(image_message(image, stamp))
@@ -89,6 +96,18 @@ def test_stream_matches_core(harness, sequence):
     flagged = {int(status_values(msg)['index']): status_values(msg)['reason']
                for msg in freezes if status_values(msg)['frozen'] == 'true'}
     assert flagged == sequence.expected_freezes
+    offline = JitterEstimate(JITTER_FRAMES)
+    for frame in expected:
+        offline.add_frame(frame)
+
+    def last_report() -> Dict[str, str]:
+        ours = [msg for msg in list(everyone)
+                if msg.status[0].hardware_id == node.get_fully_qualified_name()]
+        return status_values(ours[-1]) if ours else {}
+
+    assert wait_until(lambda: last_report().get('frames_out') == str(len(sequence)))
+    assert last_report()['jitter_estimate'] == f'{offline.recent:.3f}'
+    assert 0.0 < offline.recent < 0.5
 
 
 def test_output_is_window_after_frames_late(harness, sequence):
