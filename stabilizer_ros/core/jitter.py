@@ -8,7 +8,7 @@ against the true path instead.
 
 from collections import deque
 import math
-from typing import Callable, Deque, Optional, Tuple
+from typing import Deque, List, Optional, Tuple
 
 from .estimation import EstimateStatus
 from .frame import StabilizedFrame
@@ -50,9 +50,10 @@ class JitterEstimate:
         # The segment's last frames: the measured step's (tx, ty) (None for its first frame)
         # and the output step's (tx, ty) (None when it does not count).
         self._window: Deque[Tuple[Optional[Tuple[float, float]],
-                                  Optional[Tuple[float, float]]]] = deque()
+                                  Optional[Tuple[float, float]]]] = deque(
+            maxlen=2 * ESTIMATE_HALF_WINDOW + 1)
         self._previous: Optional[Tuple[Motion, bool]] = None
-        self._pending = 0
+        self._pending = 0  # the window's last frames, not scored yet
 
     def add(self, step: Motion, correction: Motion, counts: bool, first: bool) -> None:
         """
@@ -64,7 +65,10 @@ class JitterEstimate:
         :param first: whether it starts a segment
         """
         if first or self._previous is None:
-            self._end_segment()
+            for scores in self._pending_scores():
+                self._take(*scores)
+            self._window.clear()
+            self._pending = 0
             self._window.append((None, None))
         else:
             previous, counted = self._previous
@@ -74,10 +78,10 @@ class JitterEstimate:
             self._pending += 1
         self._previous = (correction, counts)
         if self._pending > ESTIMATE_HALF_WINDOW:
-            self._score(len(self._window) - 1 - ESTIMATE_HALF_WINDOW, self._add_score)
             self._pending -= 1
-        while len(self._window) > 2 * ESTIMATE_HALF_WINDOW + 1:
-            self._window.popleft()
+            scores = self._score(len(self._window) - 1 - ESTIMATE_HALF_WINDOW)
+            if scores is not None:
+                self._take(*scores)
 
     def add_frame(self, frame: StabilizedFrame) -> None:
         """
@@ -91,16 +95,10 @@ class JitterEstimate:
     @property
     def value(self) -> float:
         """Return the ratio over every frame so far (NaN with fewer than two that count)."""
-        totals = [self._after, self._before, self._count]
-
-        def gather(after: float, before: float) -> None:
-            totals[0] += after
-            totals[1] += before
-            totals[2] += 1
-
-        for position in range(len(self._window) - self._pending, len(self._window)):
-            self._score(position, gather)
-        return _ratio(*totals)
+        pending = self._pending_scores()
+        return _ratio(self._after + sum(after for after, _ in pending),
+                      self._before + sum(before for _, before in pending),
+                      self._count + len(pending))
 
     @property
     def recent(self) -> float:
@@ -108,27 +106,27 @@ class JitterEstimate:
         return _ratio(sum(after for after, _ in self._recent),
                       sum(before for _, before in self._recent), len(self._recent))
 
-    def _end_segment(self) -> None:
-        for position in range(len(self._window) - self._pending, len(self._window)):
-            self._score(position, self._add_score)
-        self._window.clear()
-        self._pending = 0
+    def _pending_scores(self) -> List[Tuple[float, float]]:
+        """Score the frames not scored yet, their windows cut where the stream ends now."""
+        scores = (self._score(position)
+                  for position in range(len(self._window) - self._pending, len(self._window)))
+        return [pair for pair in scores if pair is not None]
 
-    def _score(self, position: int, take: Callable[[float, float], None]) -> None:
-        """Score the frame at ``position`` of the window, if it counts, with ``take``."""
+    def _score(self, position: int) -> Optional[Tuple[float, float]]:
+        """Return the squared step errors at ``position``, output and input, if it counts."""
         measured, shown = self._window[position]
         if shown is None:
-            return
+            return None
         steps = [self._window[index][0]
                  for index in range(max(0, position - ESTIMATE_HALF_WINDOW),
                                     min(len(self._window), position + ESTIMATE_HALF_WINDOW + 1))]
         steps = [step for step in steps if step is not None]
         optimal_x = sum(x for x, _ in steps) / len(steps)
         optimal_y = sum(y for _, y in steps) / len(steps)
-        take((shown[0] - optimal_x) ** 2 + (shown[1] - optimal_y) ** 2,
-             (measured[0] - optimal_x) ** 2 + (measured[1] - optimal_y) ** 2)
+        return ((shown[0] - optimal_x) ** 2 + (shown[1] - optimal_y) ** 2,
+                (measured[0] - optimal_x) ** 2 + (measured[1] - optimal_y) ** 2)
 
-    def _add_score(self, after: float, before: float) -> None:
+    def _take(self, after: float, before: float) -> None:
         self._after += after
         self._before += before
         self._count += 1
