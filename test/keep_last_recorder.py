@@ -3,7 +3,7 @@ A subscriber in a process of its own, as ``ros2 bag record`` is: it prints each 
 
 Run as ``python keep_last_recorder.py TOPIC DEPTH`` with ``ROS_DOMAIN_ID`` set: it subscribes
 ``TOPIC`` reliable with a keep-last history of ``DEPTH``, prints ``ready`` once subscribed,
-then one ``sec nanosec`` line per image received, until SIGINT.
+then each image's stamp in seconds (``stamp_seconds``, exact), one a line, until SIGINT.
 """
 
 import sys
@@ -12,6 +12,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
+from stabilizer_ros.bridge.conversions import stamp_seconds
 
 
 def main() -> None:
@@ -21,7 +22,7 @@ def main() -> None:
     node = rclpy.create_node('keep_last_recorder')
     node.create_subscription(
         Image, topic,
-        lambda msg: print(msg.header.stamp.sec, msg.header.stamp.nanosec, flush=True),
+        lambda msg: print(repr(stamp_seconds(msg.header.stamp)), flush=True),
         QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE))
     print('ready', flush=True)
     try:

@@ -58,9 +58,7 @@ def depth_10_subscriber(harness: RosHarness):
     assert recorder.stdout.readline().strip() == 'ready'
 
     def read() -> None:
-        for line in recorder.stdout:
-            seconds, nanoseconds = map(int, line.split())
-            stamps.append(seconds + nanoseconds * 1e-9)
+        stamps.extend(float(line) for line in recorder.stdout)
 
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
