@@ -74,6 +74,19 @@ def set_stamp(header: Any, stamp: float) -> None:
     header.stamp.sec, header.stamp.nanosec = divmod(nanoseconds, 1_000_000_000)
 
 
+def node_status(diagnostics: List[Any], node: Node) -> Dict[str, str]:
+    """
+    Return the key/values of a node's latest ``/diagnostics`` status (empty before one).
+
+    :param diagnostics: the ``DiagnosticArray`` messages recorded so far
+    :param node: the node, known by its fully qualified name as its ``hardware_id``
+    :return: the latest status's values
+    """
+    ours = [msg.status[0] for msg in list(diagnostics)
+            if msg.status[0].hardware_id == node.get_fully_qualified_name()]
+    return {pair.key: pair.value for pair in ours[-1].values} if ours else {}
+
+
 def wait_until(condition: Callable[[], bool], timeout: float = 20.0) -> bool:
     """
     Poll ``condition`` until it holds or ``timeout`` seconds pass.

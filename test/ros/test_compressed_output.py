@@ -1,13 +1,13 @@
 """The node's compressed output, stabilized/image_raw/compressed, over real rclpy and Fast DDS."""
 
-from typing import Dict, List
+from typing import List
 
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rostools import image_message, RosHarness, wait_until
+from rostools import image_message, node_status, RosHarness, wait_until
 from sensor_msgs.msg import CompressedImage, Image
 from stabilizer_ros.evaluation.synthetic import ShakySequence
 from stabilizer_ros.ros.node import StabilizerNode
@@ -38,14 +38,6 @@ def start_node(harness: RosHarness, cli_args: List[str] = (), **parameters) -> S
     return harness.add_node(StabilizerNode(
         context=harness.context, namespace=harness.namespace, parameter_overrides=overrides,
         cli_args=['--ros-args', *cli_args] if cli_args else None))
-
-
-def node_status(harness: RosHarness, diagnostics: List[DiagnosticArray],
-                node: StabilizerNode) -> Dict[str, str]:
-    """Return the key/values of the node's latest /diagnostics status (empty before one)."""
-    ours = [msg.status[0] for msg in list(diagnostics)
-            if msg.status[0].hardware_id == node.get_fully_qualified_name()]
-    return {pair.key: pair.value for pair in ours[-1].values} if ours else {}
 
 
 def psnr(a: np.ndarray, b: np.ndarray) -> float:
@@ -83,9 +75,9 @@ def test_compressed_output_decodes_to_the_stabilized_image(harness, frames, code
             # near copies).
             assert own >= JPEG_PSNR and all(own > psnr(decoded, each) for each in raws
                                             if psnr(raws[index], each) < 40.0)
-    assert wait_until(lambda: node_status(harness, diagnostics, node).get(
+    assert wait_until(lambda: node_status(diagnostics, node).get(
         'frames_compressed') == str(FRAMES), timeout=5.0)
-    assert node_status(harness, diagnostics, node)['compression_failed'] == '0'
+    assert node_status(diagnostics, node)['compression_failed'] == '0'
 
 
 def test_nothing_is_encoded_without_a_subscriber(harness, frames):
@@ -101,10 +93,10 @@ def test_nothing_is_encoded_without_a_subscriber(harness, frames):
     assert wait_until(lambda: len(images) == FRAMES)
 
     def reported() -> bool:
-        return node_status(harness, diagnostics, node).get('frames_out') == str(FRAMES)
+        return node_status(diagnostics, node).get('frames_out') == str(FRAMES)
 
     assert wait_until(reported, timeout=5.0)
-    assert node_status(harness, diagnostics, node)['frames_compressed'] == '0'
+    assert node_status(diagnostics, node)['frames_compressed'] == '0'
 
 
 def test_compressed_parameters_are_checked(harness):

@@ -10,7 +10,7 @@ import pytest
 from rcl_interfaces.msg import Log, SetParametersResult
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rostools import image_message, RosHarness, wait_until
+from rostools import image_message, node_status, RosHarness, wait_until
 from sensor_msgs.msg import Image
 from stabilizer_ros.bench.processes import package_file
 from stabilizer_ros.bridge import conversions
@@ -99,14 +99,8 @@ def test_stream_matches_core(harness, sequence):
     offline = JitterEstimate(JITTER_FRAMES)
     for frame in expected:
         offline.add_frame(frame)
-
-    def last_report() -> Dict[str, str]:
-        ours = [msg for msg in list(everyone)
-                if msg.status[0].hardware_id == node.get_fully_qualified_name()]
-        return status_values(ours[-1]) if ours else {}
-
-    assert wait_until(lambda: last_report().get('frames_out') == str(len(sequence)))
-    assert last_report()['jitter_estimate'] == f'{offline.recent:.3f}'
+    assert wait_until(lambda: node_status(everyone, node).get('frames_out') == str(len(sequence)))
+    assert node_status(everyone, node)['jitter_estimate'] == f'{offline.recent:.3f}'
     assert 0.0 < offline.recent < 0.5
 
 
@@ -212,11 +206,6 @@ def test_bad_input_is_counted_and_good_frames_still_come_out(harness, sequence):
     node = start_node(harness, flush_timeout=0.3)
     images = harness.record(Image, 'stabilized/image_raw')
     everyone = harness.record(DiagnosticArray, '/diagnostics')
-    name = node.get_fully_qualified_name()
-
-    def ours():
-        return [msg for msg in list(everyone) if msg.status[0].hardware_id == name]
-
     publisher = connect(harness, node)
     frames = list(sequence)[:24]
     bad = _bad_messages(frames[0][0])
@@ -229,11 +218,11 @@ def test_bad_input_is_counted_and_good_frames_still_come_out(harness, sequence):
     assert stamps(images) == pytest.approx([stamp for _, stamp in frames], abs=1e-9)
 
     def reported() -> bool:
-        values = status_values(ours()[-1]) if ours() else {}
+        values = node_status(everyone, node)
         return values.get('frames_rejected') == '7' and values['frames_out'] == str(len(frames))
 
     assert wait_until(reported, timeout=10.0)
-    values = status_values(ours()[-1])
+    values = node_status(everyone, node)
     for reason in _bad_messages(frames[0][0]):
         assert values[f'rejected.{reason}'] == '1'
     assert values['frames_out'] == str(len(frames))
